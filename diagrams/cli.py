@@ -1,0 +1,101 @@
+"""The ``hrc`` command line: ``hrc simulate SCENARIO [...]``.
+
+Bad input (a missing file, an unknown field, an absurd value) ends the command with exit
+status 2 and a one-line reason per problem on stderr, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from diagrams.layout import LayoutError
+from diagrams.scenario import ScenarioError, load_scenario
+
+
+def _simulate(args) -> int:
+    from tqdm import tqdm
+
+    from diagrams.collaboration import make_meshcat, simulate
+
+    scenario = load_scenario(args.scenario, args.set)
+    duration = scenario.duration if args.duration is None else args.duration
+    if duration <= 0:
+        raise ScenarioError(f"--duration: must be positive, got {duration}")
+    meshcat = None
+    if args.meshcat:
+        meshcat = make_meshcat()
+        scenario.simulator_config.target_realtime_rate = 1.0
+        print(f"Meshcat: {meshcat.web_url()}", flush=True)
+    bar = tqdm(
+        total=round(duration, 3),
+        unit="sim s",
+        disable=args.quiet or None,
+        bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
+    )
+
+    def progress(t, total):
+        bar.n = round(t, 3)
+        bar.refresh()
+
+    result = simulate(scenario, duration, meshcat=meshcat, html=args.html, progress=progress)
+    bar.close()
+    summary = result.summary()
+    summary["scenario"] = str(args.scenario)
+    print(
+        f"{summary['method']}: simulated {result.sim_time:.2f} s in {result.wall_time:.2f} s "
+        f"(real-time factor {result.real_time_factor:.2f})"
+    )
+    if args.html:
+        print(f"replay: {args.html}")
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"summary: {out / 'summary.json'}")
+    if args.meshcat and sys.stdin.isatty():
+        input("Meshcat is still serving; press Enter to quit. ")
+    elif args.meshcat:
+        time.sleep(1.0)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="hrc", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("simulate", help="simulate a scenario YAML file")
+    sim.add_argument("scenario", help="scenario YAML file, e.g. scenarios/default.yaml")
+    sim.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    sim.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
+    sim.add_argument("--html", help="write a self-contained Meshcat replay to this file")
+    sim.add_argument("--out", help="directory for summary.json")
+    sim.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario field, e.g. --set human.height=1.62",
+    )
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=_simulate)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, LayoutError) as e:
+        for line in str(e).splitlines():
+            print(f"hrc: error: {line}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hrc: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,305 @@
+"""The collaboration Diagram: one MultibodyPlant (discrete SAP) + SceneGraph with the human, the
+UR5e and its gripper, the table, the box and the cubes, the shared attachment, and Meshcat.
+
+Built as a short list of named steps in a fixed order (Drake's hardware_sim style):
+add plant and scene graph, add the models, finalize, apply the collision policy, connect the
+arms' desired states and the attachment, apply visualisation, build. Both arms are
+position-controlled through the plant's PD (``<drake:controller_gains>`` in their URDFs); under
+the ``Hold`` method they hold their home postures. :func:`simulate` runs a scenario and returns a
+:class:`SimulationResult`; it prints nothing (the CLI reports progress through a callback).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    Meshcat,
+    MeshcatParams,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    Role,
+)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from diagrams import human_model, scene_models, ur5e_model
+from diagrams.layout import cube_layout, human_base_pose, robot_base_pose
+from diagrams.scenario import Scenario, Scripted
+from systems.attachment import SpatialForceAttachment, apply_collision_policy
+
+
+def make_meshcat() -> Meshcat:
+    """Drake's Meshcat, listening on localhost only."""
+    return Meshcat(MeshcatParams(host="localhost"))
+
+
+@dc.dataclass
+class SceneHandles:
+    """What the scene-building steps return: the plant and its model instances and bodies."""
+
+    plant: object
+    scene_graph: object
+    human: object
+    ur5e: object
+    gripper: object
+    table: object
+    box: object
+    cubes: list
+    cube_bodies: list
+    cube_poses: np.ndarray  # (N, 3) initial [x, y, yaw]
+
+
+@dc.dataclass
+class CollaborationDiagram:
+    """The built diagram and the handful of systems and ports a caller needs."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    scene: SceneHandles
+    attachment: SpatialForceAttachment
+    meshcat: Meshcat | None
+    visualizer: MeshcatVisualizer | None
+
+
+def add_scene(builder: DiagramBuilder, scenario: Scenario) -> SceneHandles:
+    """Adds the plant with every model, finalizes it, and applies the collision policy."""
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    parser = scene_models.make_parser(plant)
+    s = scenario.scene
+
+    table = scene_models.add_model(
+        parser, "table.urdf", scene_models.table_urdf(s.table_size, s.table_height)
+    )
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table))
+
+    box = scene_models.add_model(parser, "box.urdf", scene_models.box_urdf(s.box_inner_size))
+    X_WBox = RigidTransform(RotationMatrix.MakeZRotation(s.box_yaw), [*s.box_xy, 0.0])
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("box", box), X_WBox)
+
+    poses = cube_layout(scenario)
+    cubes, cube_bodies = [], []
+    for i, (x, y, yaw) in enumerate(poses):
+        text = scene_models.cube_urdf(i, s.cube_size, s.cube_mass)
+        instance = scene_models.add_model(parser, f"cubes/cube_{i:02d}.urdf", text)
+        body = plant.GetBodyByName(f"cube_{i:02d}", instance)
+        X_WC = RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, s.cube_size / 2])
+        plant.SetDefaultFloatingBaseBodyPose(body, X_WC)
+        cubes.append(instance)
+        cube_bodies.append(body)
+
+    human = scene_models.add_model(
+        parser, "human.urdf", human_model.human_urdf(scenario.human.height)
+    )
+    plant.WeldFrames(
+        plant.world_frame(),
+        plant.GetFrameByName(human_model.BASE_LINK, human),
+        human_base_pose(scenario),
+    )
+    ur5e = scene_models.add_model(parser, "ur5e.urdf", ur5e_model.ur5e_urdf())
+    plant.WeldFrames(
+        plant.world_frame(), plant.GetFrameByName("base_link", ur5e), robot_base_pose(scenario)
+    )
+    gripper = scene_models.add_model(parser, "soft_gripper.urdf", ur5e_model.gripper_urdf())
+    plant.WeldFrames(
+        plant.GetFrameByName("tool0", ur5e), plant.GetFrameByName("gripper_base", gripper)
+    )
+    plant.Finalize()
+
+    plant.SetDefaultPositions(human, np.asarray(scenario.human.home_posture))
+    plant.SetDefaultPositions(ur5e, np.asarray(scenario.robot.home_posture))
+
+    agent_bodies = [
+        plant.get_body(b) for m in (human, ur5e, gripper) for b in plant.GetBodyIndices(m)
+    ]
+    passive_bodies = cube_bodies + [
+        plant.get_body(b) for m in (table, box) for b in plant.GetBodyIndices(m)
+    ]
+    apply_collision_policy(plant, scene_graph, agent_bodies, passive_bodies)
+    return SceneHandles(
+        plant, scene_graph, human, ur5e, gripper, table, box, cubes, cube_bodies, poses
+    )
+
+
+def add_attachment(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario):
+    """The shared grasp mechanism for the gripper's tcp and the human's hand."""
+    plant = handles.plant
+    attachment = builder.AddNamedSystem(
+        "attachment",
+        SpatialForceAttachment(
+            plant,
+            {
+                "robot": plant.GetFrameByName("tcp", handles.gripper),
+                "human": plant.GetFrameByName(human_model.HAND_FRAME, handles.human),
+            },
+            handles.cube_bodies,
+            time_step=scenario.plant_config.time_step,
+        ),
+    )
+    builder.Connect(plant.get_body_poses_output_port(), attachment.GetInputPort("body_poses"))
+    builder.Connect(
+        plant.get_body_spatial_velocities_output_port(),
+        attachment.GetInputPort("body_spatial_velocities"),
+    )
+    builder.Connect(
+        attachment.GetOutputPort("spatial_forces"), plant.get_applied_spatial_force_input_port()
+    )
+    return attachment
+
+
+def hold_home(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
+    """The ``Hold`` method: both arms' PDs hold home; nobody grasps."""
+    plant = handles.plant
+    for instance, q in [
+        (handles.human, scenario.human.home_posture),
+        (handles.ur5e, scenario.robot.home_posture),
+    ]:
+        desired = np.concatenate([q, np.zeros(len(q))])
+        source = builder.AddSystem(ConstantVectorSource(desired))
+        builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(instance))
+    for holder in attachment.holder_names():
+        release = builder.AddSystem(ConstantVectorSource([-1.0]))
+        builder.Connect(release.get_output_port(), attachment.get_grasp_input_port(holder))
+
+
+def replay_script(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
+    """The ``Scripted`` method: joint waypoints through the PDs, timed grasp commands."""
+    method = scenario.supervisor.method
+    plant = handles.plant
+    for instance, home, rows in [
+        (handles.human, scenario.human.home_posture, method.human_waypoints),
+        (handles.ur5e, scenario.robot.home_posture, method.robot_waypoints),
+    ]:
+        rows = np.asarray(rows, dtype=float).reshape(-1, len(home) + 1)
+        if len(rows) == 0:
+            rows = np.array([[0.0, *home]])
+        if len(rows) == 1:  # a single waypoint: hold it
+            rows = np.vstack([rows, rows + np.r_[1.0, np.zeros(len(home))]])
+        trajectory = PiecewisePolynomial.CubicShapePreserving(rows[:, 0], rows[:, 1:].T, True)
+        source = builder.AddSystem(TrajectorySource(trajectory, output_derivative_order=1))
+        builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(instance))
+    grasps = np.asarray(method.grasps, dtype=float).reshape(-1, 3)
+    for k, holder in enumerate(["robot", "human"]):
+        rows = grasps[grasps[:, 1] == k]
+        times = np.concatenate([[0.0], rows[:, 0], [max(scenario.duration, 1.0) + 1.0]])
+        values = np.concatenate([[-1.0], rows[:, 2], rows[-1:, 2] if len(rows) else [-1.0]])
+        order = np.argsort(times, kind="stable")
+        trajectory = PiecewisePolynomial.ZeroOrderHold(times[order], values[order][None, :])
+        source = builder.AddSystem(TrajectorySource(trajectory))
+        builder.Connect(source.get_output_port(), attachment.get_grasp_input_port(holder))
+
+
+def add_visualization(builder: DiagramBuilder, handles: SceneHandles, scenario, meshcat):
+    params = MeshcatVisualizerParams(
+        publish_period=scenario.visualization.publish_period,
+        role=Role.kProximity if scenario.visualization.show_collision else Role.kIllustration,
+        prefix="visual" if not scenario.visualization.show_collision else "collision",
+    )
+    return MeshcatVisualizer.AddToBuilder(builder, handles.scene_graph, meshcat, params)
+
+
+def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None):
+    """Builds the collaboration Diagram for ``scenario``; Meshcat is optional."""
+    builder = DiagramBuilder()
+    handles = add_scene(builder, scenario)
+    attachment = add_attachment(builder, handles, scenario)
+    if isinstance(scenario.supervisor.method, Scripted):
+        replay_script(builder, handles, scenario, attachment)
+    else:
+        hold_home(builder, handles, scenario, attachment)
+    visualizer = None
+    if meshcat is not None:
+        visualizer = add_visualization(builder, handles, scenario, meshcat)
+    diagram = builder.Build()
+    diagram.set_name("collaboration")
+    return CollaborationDiagram(
+        diagram, handles.plant, handles.scene_graph, handles, attachment, meshcat, visualizer
+    )
+
+
+@dc.dataclass
+class SimulationResult:
+    """What a run produced; :meth:`summary` is what ``summary.json`` holds."""
+
+    method: str
+    seed: int
+    sim_time: float
+    wall_time: float
+    cube_poses_initial: np.ndarray  # (N, 7) [qw qx qy qz x y z] per cube
+    cube_poses_final: np.ndarray
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time / self.wall_time if self.wall_time > 0 else float("inf")
+
+    def summary(self) -> dict:
+        return {
+            "method": self.method,
+            "seed": self.seed,
+            "sim_time": self.sim_time,
+            "wall_time": self.wall_time,
+            "real_time_factor": self.real_time_factor,
+            "cubes": len(self.cube_poses_final),
+        }
+
+
+def cube_poses(built: CollaborationDiagram, context) -> np.ndarray:
+    """(N, 7) free-body positions [qw qx qy qz x y z] of the cubes."""
+    plant = built.plant
+    plant_context = plant.GetMyContextFromRoot(context)
+    return np.array([plant.GetPositions(plant_context, m) for m in built.scene.cubes])
+
+
+def simulate(
+    scenario: Scenario,
+    duration: float | None = None,
+    meshcat: Meshcat | None = None,
+    html: str | Path | None = None,
+    progress: Callable[[float, float], None] | None = None,
+) -> SimulationResult:
+    """Runs ``scenario`` for ``duration`` (default: the scenario's) simulated seconds.
+
+    ``html`` writes Meshcat's self-contained replay (a Meshcat is made if none is given);
+    ``progress(t, duration)`` is called about every 0.1 s of simulated time.
+    """
+    duration = scenario.duration if duration is None else duration
+    if html is not None and meshcat is None:
+        meshcat = make_meshcat()
+    built = MakeCollaborationDiagram(scenario, meshcat)
+    simulator = Simulator(built.diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    if built.visualizer is not None and html is not None:
+        built.visualizer.StartRecording(set_transforms_while_recording=meshcat is not None)
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+    initial = cube_poses(built, context)
+    start = time.perf_counter()
+    t = context.get_time()
+    chunk = 0.1
+    while t < duration - 1e-12:
+        t = min(duration, t + chunk)
+        simulator.AdvanceTo(t)
+        if progress is not None:
+            progress(t, duration)
+    wall = time.perf_counter() - start
+    if built.visualizer is not None and html is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+        Path(html).write_text(meshcat.StaticHtml())
+    return SimulationResult(
+        method=type(scenario.supervisor.method).__name__,
+        seed=scenario.seed,
+        sim_time=context.get_time(),
+        wall_time=wall,
+        cube_poses_initial=initial,
+        cube_poses_final=cube_poses(built, context),
+    )

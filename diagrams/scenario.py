@@ -1,0 +1,542 @@
+"""The scenario schema: one dataclass tree, loaded from YAML with Drake's ``yaml_load_typed``.
+
+Every field has a default and a one-line comment. Drake's own ``MultibodyPlantConfig`` and
+``SimulatorConfig`` are embedded as they are; the supervisor's method is a tagged union
+(``method: !Hold {}``). Loading goes through :func:`load_scenario`, which checks the raw YAML
+against the schema first, so every error names the file, the dotted field and the problem
+(``default.yaml: human.heigth: unknown field (did you mean 'height'?)``), then checks values
+(shapes, ranges, cube overlaps, reachability) with :func:`validate_scenario`.
+
+Frames (``DESIGN.md``): world origin at the centre of the table top, z up, +x from the human's
+end towards the robot's end, +y to the human's left. Metres, seconds, radians.
+"""
+
+
+import dataclasses as dc
+import difflib
+import math
+import typing
+from pathlib import Path
+
+import numpy as np
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+
+from diagrams import human_model, ur5e_model
+from diagrams.scene_models import DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
+
+SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override that cannot be used; the message names file and field."""
+
+
+def _shape(*dims):
+    """Field metadata: the array shape a list field must have (None: any length)."""
+    return {"shape": dims}
+
+
+# ----------------------------------------------------------------------------- sections
+
+
+@dc.dataclass
+class SceneConfig:
+    """The table, the box and the cubes."""
+
+    # Table top extent along x (human to robot) and y, m.
+    table_size: list[float] = dc.field(default_factory=lambda: [0.9, 1.2], metadata=_shape(2))
+    # Height of the table top above the floor the human stands on, m.
+    table_height: float = 0.90
+    # Box centre on the table (x, y), m, and its yaw about z, rad.
+    box_xy: list[float] = dc.field(default_factory=lambda: [-0.05, 0.48], metadata=_shape(2))
+    box_yaw: float = 0.0
+    # Inner x, y size and depth of the open-top box, m.
+    box_inner_size: list[float] = dc.field(
+        default_factory=lambda: [0.26, 0.26, 0.10], metadata=_shape(3)
+    )
+    # How many cubes lie on the table (at most 16).
+    cube_count: int = 16
+    # Cube edge length, m, and mass, kg.
+    cube_size: float = DEFAULT_CUBE_SIZE
+    cube_mass: float = DEFAULT_CUBE_MASS
+    # Smallest edge-to-edge gap between two cubes, m ("5 cm apart").
+    min_edge_gap: float = 0.05
+    # Smallest gap between a cube and the box's outer wall, m.
+    box_clearance: float = 0.04
+    # The region both arms reach, as a convex polygon of world (x, y) vertices, counter-clockwise.
+    cube_region: list[list[float]] = dc.field(
+        default_factory=lambda: [
+            [-0.38, -0.22],
+            [-0.10, -0.22],
+            [0.03, -0.05],
+            [0.03, 0.32],
+            [-0.20, 0.52],
+            [-0.38, 0.52],
+        ],
+        metadata=_shape(None, 2),
+    )
+    # Explicit cubes as rows [x, y, yaw]; empty: a seeded random layout in cube_region.
+    cubes: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 3))
+
+
+@dc.dataclass
+class HumanConfig:
+    """The person: a 9-DoF torso and left arm, standing at the table's -x end."""
+
+    # Body height, m; every segment scales with it.
+    height: float = human_model.DEFAULT_HEIGHT
+    # Floor point between the feet, world (x, y), m.
+    base_xy: list[float] = dc.field(default_factory=lambda: [-0.60, 0.0], metadata=_shape(2))
+    # Heading about z, rad (0 faces +x, towards the robot).
+    base_yaw: float = 0.0
+    # Home posture, 9 joint angles in human_model.HUMAN_JOINTS order, rad.
+    home_posture: list[float] = dc.field(
+        default_factory=lambda: list(human_model.HOME_POSTURE), metadata=_shape(9)
+    )
+
+
+@dc.dataclass
+class RobotConfig:
+    """The UR5e on the table's +x end, with its soft gripper."""
+
+    # base_link position on the table, world (x, y, z), m.
+    base_xyz: list[float] = dc.field(default_factory=lambda: [0.33, 0.0, 0.0], metadata=_shape(3))
+    # base_link yaw about z, rad.
+    base_yaw: float = ur5e_model.UR5E_BASE_YAW
+    # Home posture, 6 joint angles in ur5e_model.UR5E_JOINTS order, rad.
+    home_posture: list[float] = dc.field(
+        default_factory=lambda: list(ur5e_model.HOME_POSTURE), metadata=_shape(6)
+    )
+
+
+@dc.dataclass
+class EstimatorConfig:
+    """The intent estimator (filled by later issues)."""
+
+    # Rate of hand observations and estimator updates, Hz (the paper's 30 Hz).
+    observation_rate_hz: float = 30.0
+
+
+@dc.dataclass
+class Hold:
+    """Both agents hold their home postures (a scene check; no task is done)."""
+
+
+@dc.dataclass
+class Scripted:
+    """Both agents replay joint-space waypoints and timed grasp commands (for demos and tests).
+
+    An agent without waypoints holds home; between waypoints joints move on a cubic that keeps
+    the waypoints' shape (no overshoot), and stay at the last one.
+    """
+
+    # Human waypoints, rows [t, q_0 .. q_8] (s, rad), t increasing.
+    human_waypoints: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 10))
+    # Robot waypoints, rows [t, q_0 .. q_5] (s, rad), t increasing.
+    robot_waypoints: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 7))
+    # Grasp commands, rows [t, holder, cube]: holder 0 robot, 1 human; cube -1 releases.
+    grasps: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 3))
+
+
+# The supervisor's methods; later issues add the task methods to this union.
+SupervisorMethod = typing.Union[Hold, Scripted]  # noqa: UP007 (Drake's YAML needs typing.Union)
+
+
+@dc.dataclass
+class SupervisorConfig:
+    """What the robot does: the method is a tagged union, e.g. ``method: !Hold {}``."""
+
+    method: SupervisorMethod = dc.field(default_factory=Hold)
+
+
+@dc.dataclass
+class VisualizationConfig:
+    """Meshcat."""
+
+    # How often Meshcat (and the HTML recording) is updated, s.
+    publish_period: float = 1.0 / 30.0
+    # Show collision geometry instead of visual geometry.
+    show_collision: bool = False
+
+
+def _default_plant_config() -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(
+        time_step=0.005,
+        discrete_contact_approximation="sap",
+        contact_model="point",
+        penetration_allowance=0.0005,
+    )
+
+
+@dc.dataclass
+class Scenario:
+    """One simulation: the scene, both agents, the estimator, the method and Drake's configs."""
+
+    # Seed of every random draw (layout, noise, the human's choices).
+    seed: int = 0
+    # Longest simulated time, s (a run that needs longer is reported as a timeout).
+    duration: float = 120.0
+    scene: SceneConfig = dc.field(default_factory=SceneConfig)
+    human: HumanConfig = dc.field(default_factory=HumanConfig)
+    robot: RobotConfig = dc.field(default_factory=RobotConfig)
+    estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
+    supervisor: SupervisorConfig = dc.field(default_factory=SupervisorConfig)
+    visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
+    # Drake's plant settings: discrete SAP, 5 ms step by default.
+    plant_config: MultibodyPlantConfig = dc.field(default_factory=_default_plant_config)
+    # Drake's simulator settings (target_realtime_rate 0: as fast as possible).
+    simulator_config: SimulatorConfig = dc.field(default_factory=SimulatorConfig)
+
+
+# ------------------------------------------------------------------- raw YAML checking
+
+
+class _Tagged(typing.NamedTuple):
+    tag: str
+    value: object
+
+
+class _TagLoader(yaml.SafeLoader):
+    """A YAML loader that keeps ``!Tag`` values as :class:`_Tagged` for schema checks."""
+
+
+def _construct_tagged(loader, suffix, node):
+    if isinstance(node, yaml.MappingNode):
+        value = loader.construct_mapping(node, deep=True)
+    elif isinstance(node, yaml.SequenceNode):
+        value = loader.construct_sequence(node, deep=True)
+    else:
+        value = loader.construct_scalar(node)
+    return _Tagged(suffix, value)
+
+
+_TagLoader.add_multi_constructor("!", _construct_tagged)
+
+
+def _fields_of(schema) -> dict[str, tuple[object, dict]]:
+    """Field name -> (type, metadata) for a dataclass or a Drake config struct."""
+    if dc.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: (hints[f.name], dict(f.metadata)) for f in dc.fields(schema)}
+    if hasattr(schema, "__fields__"):
+        return {f.name: (f.type, {}) for f in schema.__fields__}
+    raise TypeError(f"not a schema type: {schema}")
+
+
+def _is_schema(t) -> bool:
+    return dc.is_dataclass(t) or hasattr(t, "__fields__")
+
+
+def _describe(value) -> str:
+    text = repr(value)
+    return text if len(text) < 60 else text[:57] + "..."
+
+
+def _check_node(node, schema, path: str, errors: list[str]) -> None:
+    """Appends to ``errors`` every mismatch between raw YAML ``node`` and ``schema``."""
+    origin = typing.get_origin(schema)
+    if origin is typing.Union:
+        options = typing.get_args(schema)
+        names = [o.__name__ for o in options]
+        if not isinstance(node, _Tagged):
+            errors.append(f"{path}: needs a tag, one of {', '.join('!' + n for n in names)}")
+            return
+        match = [o for o in options if o.__name__ == node.tag]
+        if not match:
+            hint = difflib.get_close_matches(node.tag, names, n=1)
+            extra = f" (did you mean '!{hint[0]}'?)" if hint else ""
+            errors.append(
+                f"{path}: unknown method '!{node.tag}'{extra}; one of "
+                + ", ".join("!" + n for n in names)
+            )
+            return
+        _check_node(node.value if node.value is not None else {}, match[0], path, errors)
+        return
+    if isinstance(node, _Tagged):
+        if _is_schema(schema) and node.tag == getattr(schema, "__name__", None):
+            _check_node(node.value if node.value is not None else {}, schema, path, errors)
+            return
+        errors.append(f"{path}: unexpected tag '!{node.tag}'")
+        return
+    if _is_schema(schema):
+        if node is None:
+            return
+        if not isinstance(node, dict):
+            errors.append(f"{path or 'scenario'}: expected a mapping, got {_describe(node)}")
+            return
+        fields = _fields_of(schema)
+        for key, value in node.items():
+            where = f"{path}.{key}" if path else str(key)
+            if key not in fields:
+                hint = difflib.get_close_matches(str(key), list(fields), n=1)
+                extra = f" (did you mean '{hint[0]}'?)" if hint else ""
+                errors.append(f"{where}: unknown field{extra}; known: {', '.join(fields)}")
+                continue
+            field_type, metadata = fields[key]
+            if "shape" in metadata:
+                _check_array(value, metadata["shape"], where, errors)
+            else:
+                _check_node(value, field_type, where, errors)
+        return
+    _check_scalar(node, schema, path, errors)
+
+
+def _check_scalar(node, schema, path: str, errors: list[str]) -> None:
+    if schema is float:
+        ok = isinstance(node, int | float) and not isinstance(node, bool)
+        if ok and not math.isfinite(float(node)):
+            errors.append(f"{path}: must be finite, got {node}")
+        expected = "a number"
+    elif schema is int:
+        ok = isinstance(node, int) and not isinstance(node, bool)
+        expected = "an integer"
+    elif schema is bool:
+        ok = isinstance(node, bool)
+        expected = "true or false"
+    elif schema is str:
+        ok = isinstance(node, str)
+        expected = "a string"
+    else:
+        return
+    if not ok:
+        errors.append(f"{path}: expected {expected}, got {_describe(node)}")
+
+
+def _check_array(node, shape: tuple, path: str, errors: list[str]) -> None:
+    """Checks a nested list of numbers against ``shape`` (None: any length)."""
+    if not isinstance(node, list):
+        errors.append(
+            f"{path}: expected a list of shape {_shape_text(shape)}, got {_describe(node)}"
+        )
+        return
+    if shape[0] is not None and len(node) != shape[0]:
+        errors.append(
+            f"{path}: expected shape {_shape_text(shape)}, got {len(node)} entries {_describe(node)}"
+        )
+        return
+    for i, item in enumerate(node):
+        if len(shape) > 1:
+            _check_array(item, shape[1:], f"{path}[{i}]", errors)
+        else:
+            _check_scalar(item, float, f"{path}[{i}]", errors)
+
+
+def _shape_text(shape: tuple) -> str:
+    return (
+        "("
+        + ", ".join("N" if d is None else str(d) for d in shape)
+        + ("," if len(shape) == 1 else "")
+        + ")"
+    )
+
+
+# ------------------------------------------------------------------------------ loading
+
+
+def _parse(text: str, source: str):
+    try:
+        return yaml.load(text, Loader=_TagLoader)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+
+
+def _load_checked(text: str, source: str, defaults: Scenario | None) -> Scenario:
+    raw = _parse(text, source)
+    errors: list[str] = []
+    _check_node(raw if raw is not None else {}, Scenario, "", errors)
+    if errors:
+        raise ScenarioError(f"{source}: " + f"\n{source}: ".join(errors))
+    try:
+        if defaults is None:
+            return yaml_load_typed(schema=Scenario, data=text or "{}")
+        return yaml_load_typed(schema=Scenario, data=text, defaults=defaults)
+    except (RuntimeError, ValueError, TypeError) as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def parse_override(assignment: str) -> str:
+    """Turns ``human.height=1.62`` into the YAML ``{human: {height: 1.62}}``."""
+    if "=" not in assignment:
+        raise ScenarioError(f"--set {assignment}: expected KEY=VALUE, e.g. human.height=1.62")
+    key, value = assignment.split("=", 1)
+    parts = [p for p in key.strip().split(".") if p]
+    if not parts:
+        raise ScenarioError(f"--set {assignment}: empty key")
+    text = value.strip()
+    for part in reversed(parts):
+        text = f"{{{part}: {text}}}"
+    return text
+
+
+def load_scenario(
+    path: str | Path | None = None, overrides: typing.Sequence[str] = (), validate: bool = True
+) -> Scenario:
+    """Loads a scenario file (``None``: the defaults), applies ``--set`` overrides, validates.
+
+    Raises :class:`ScenarioError` whose message names the file, the field and the problem.
+    """
+    if path is None:
+        scenario, source = Scenario(), "<defaults>"
+    else:
+        path = Path(path)
+        if not path.exists():
+            raise ScenarioError(f"{path}: no such scenario file")
+        source = str(path)
+        scenario = _load_checked(path.read_text(), source, None)
+    for assignment in overrides:
+        scenario = _load_checked(parse_override(assignment), f"--set {assignment}", scenario)
+    if validate:
+        validate_scenario(scenario, source)
+    return scenario
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _require(errors: list[str], ok: bool, field: str, message: str) -> None:
+    if not ok:
+        errors.append(f"{field}: {message}")
+
+
+def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reach: bool = True):
+    """Checks values the schema cannot: ranges, overlaps, reachability. Raises ScenarioError."""
+    from diagrams import layout  # local: layout imports this module
+
+    errors: list[str] = []
+    s, h, r = scenario.scene, scenario.human, scenario.robot
+    _require(
+        errors, scenario.duration > 0, "duration", f"must be positive, got {scenario.duration}"
+    )
+    _require(
+        errors,
+        0.0005 <= scenario.plant_config.time_step <= 0.02,
+        "plant_config.time_step",
+        f"must be in [0.0005, 0.02] s for this scene, got {scenario.plant_config.time_step}",
+    )
+    _require(
+        errors,
+        0.5 <= s.table_size[0] <= 3 and 0.5 <= s.table_size[1] <= 3,
+        "scene.table_size",
+        f"each side must be in [0.5, 3] m, got {s.table_size}",
+    )
+    _require(
+        errors,
+        0.6 <= s.table_height <= 1.2,
+        "scene.table_height",
+        f"must be in [0.6, 1.2] m, got {s.table_height}",
+    )
+    _require(
+        errors,
+        1 <= s.cube_count <= MAX_CUBES,
+        "scene.cube_count",
+        f"must be in [1, {MAX_CUBES}], got {s.cube_count}",
+    )
+    _require(
+        errors,
+        0.03 <= s.cube_size <= 0.06,
+        "scene.cube_size",
+        f"must be in [0.03, 0.06] m (the gripper and hand hold 4-5 cm cubes), got {s.cube_size}",
+    )
+    _require(
+        errors,
+        0.01 <= s.cube_mass <= 1.0,
+        "scene.cube_mass",
+        f"must be in [0.01, 1] kg, got {s.cube_mass}",
+    )
+    _require(
+        errors,
+        0.0 <= s.min_edge_gap <= 0.3,
+        "scene.min_edge_gap",
+        f"must be in [0, 0.3] m, got {s.min_edge_gap}",
+    )
+    _require(
+        errors,
+        all(0.1 <= v <= 0.6 for v in s.box_inner_size),
+        "scene.box_inner_size",
+        f"each entry must be in [0.1, 0.6] m, got {s.box_inner_size}",
+    )
+    _require(
+        errors, 1.4 <= h.height <= 2.1, "human.height", f"must be in [1.4, 2.1] m, got {h.height}"
+    )
+    _require(
+        errors,
+        scenario.estimator.observation_rate_hz > 0,
+        "estimator.observation_rate_hz",
+        "must be positive",
+    )
+    _require(
+        errors,
+        scenario.visualization.publish_period > 0,
+        "visualization.publish_period",
+        "must be positive",
+    )
+    for field, q, names, model in [
+        ("human.home_posture", h.home_posture, human_model.HUMAN_JOINTS, "human"),
+        ("robot.home_posture", r.home_posture, ur5e_model.UR5E_JOINTS, "ur5e"),
+    ]:
+        lower, upper = joint_limits(model)
+        for i, (value, lo, hi) in enumerate(zip(q, lower, upper, strict=True)):
+            _require(
+                errors,
+                lo - 1e-9 <= value <= hi + 1e-9,
+                f"{field}[{i}]",
+                f"{names[i]} = {value} is outside its limits [{lo:.3f}, {hi:.3f}]",
+            )
+    if isinstance(scenario.supervisor.method, Scripted):
+        _validate_scripted(scenario.supervisor.method, s.cube_count, errors)
+    region = np.asarray(s.cube_region, dtype=float)
+    if len(region) < 3:
+        errors.append("scene.cube_region: needs at least 3 vertices")
+    elif not layout.is_convex_ccw(region):
+        errors.append("scene.cube_region: vertices must form a convex polygon, counter-clockwise")
+    half = np.asarray(s.table_size) / 2
+    if len(region) >= 3 and np.any(np.abs(region) > half + 1e-9):
+        errors.append(
+            f"scene.cube_region: vertices must lie on the table (|x|<={half[0]}, |y|<={half[1]})"
+        )
+    if errors:
+        raise ScenarioError(f"{source}: " + f"\n{source}: ".join(errors))
+    if s.cubes:
+        layout.check_explicit_cubes(scenario, source)
+    else:
+        try:
+            layout.random_layout(s, scenario.seed)
+        except layout.LayoutError as e:
+            raise ScenarioError(f"{source}: {e}") from None
+    if check_reach:
+        layout.check_reachability(scenario, source)
+
+
+def _validate_scripted(method: Scripted, cube_count: int, errors: list[str]) -> None:
+    where = "supervisor.method"
+    for field, rows, model in [
+        ("human_waypoints", method.human_waypoints, "human"),
+        ("robot_waypoints", method.robot_waypoints, "ur5e"),
+    ]:
+        times = [row[0] for row in rows]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)) or any(t < 0 for t in times):
+            errors.append(
+                f"{where}.{field}: times must be non-negative and increasing, got {times}"
+            )
+        lower, upper = joint_limits(model)
+        for i, row in enumerate(rows):
+            q = np.asarray(row[1:])
+            if np.any(q < lower - 1e-9) or np.any(q > upper + 1e-9):
+                errors.append(f"{where}.{field}[{i}]: joints outside their limits")
+    for i, (t, holder, cube) in enumerate(method.grasps):
+        if t < 0 or holder not in (0, 1) or not (-1 <= cube < cube_count) or cube != int(cube):
+            errors.append(
+                f"{where}.grasps[{i}]: expected [t >= 0, holder 0 (robot) or 1 (human), "
+                f"cube in -1..{cube_count - 1}], got {[t, holder, cube]}"
+            )
+
+
+def joint_limits(model: str) -> tuple[np.ndarray, np.ndarray]:
+    """Position limits (lower, upper) of ``"human"`` or ``"ur5e"`` in joint order."""
+    if model == "human":
+        limits = np.array([human_model.JOINT_LIMITS[n] for n in human_model.HUMAN_JOINTS])
+        return limits[:, 0], limits[:, 1]
+    return np.asarray(ur5e_model.UR5E_POSITION_LOWER), np.asarray(ur5e_model.UR5E_POSITION_UPPER)
