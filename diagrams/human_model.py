@@ -102,14 +102,14 @@ _EFFORT_LIMITS = {
 #: postures (critical damping). Scaled with height as p ~ H^3, d ~ H^3.5.
 _PD_GAINS = {
     "torso_pan": (3000.0, 150.0),
-    "torso_tilt": (16000.0, 650.0),
-    "shoulder_flexion": (3500.0, 80.0),
-    "shoulder_abduction": (3500.0, 80.0),
-    "shoulder_rotation": (600.0, 13.0),
-    "elbow_flexion": (1000.0, 17.0),
-    "forearm_pronation": (60.0, 0.9),
-    "wrist_flexion": (80.0, 1.2),
-    "wrist_deviation": (80.0, 1.2),
+    "torso_tilt": (20000.0, 720.0),
+    "shoulder_flexion": (5000.0, 96.0),
+    "shoulder_abduction": (5000.0, 96.0),
+    "shoulder_rotation": (800.0, 15.0),
+    "elbow_flexion": (1500.0, 21.0),
+    "forearm_pronation": (100.0, 1.2),
+    "wrist_flexion": (120.0, 1.5),
+    "wrist_deviation": (120.0, 1.5),
 }
 
 #: Winter (2009) segment masses as fractions of body mass.

@@ -249,7 +249,7 @@
     </joint>
     <actuator name="torso_tilt_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="16000" d="650"/>
+      <drake:controller_gains p="20000" d="720"/>
     </actuator>
   </transmission>
   <transmission name="shoulder_flexion_transmission">
@@ -259,7 +259,7 @@
     </joint>
     <actuator name="shoulder_flexion_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="3500" d="80"/>
+      <drake:controller_gains p="5000" d="96"/>
     </actuator>
   </transmission>
   <transmission name="shoulder_abduction_transmission">
@@ -269,7 +269,7 @@
     </joint>
     <actuator name="shoulder_abduction_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="3500" d="80"/>
+      <drake:controller_gains p="5000" d="96"/>
     </actuator>
   </transmission>
   <transmission name="shoulder_rotation_transmission">
@@ -279,7 +279,7 @@
     </joint>
     <actuator name="shoulder_rotation_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="600" d="13"/>
+      <drake:controller_gains p="800" d="15"/>
     </actuator>
   </transmission>
   <transmission name="elbow_flexion_transmission">
@@ -289,7 +289,7 @@
     </joint>
     <actuator name="elbow_flexion_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="1000" d="17"/>
+      <drake:controller_gains p="1500" d="21"/>
     </actuator>
   </transmission>
   <transmission name="forearm_pronation_transmission">
@@ -299,7 +299,7 @@
     </joint>
     <actuator name="forearm_pronation_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="60" d="0.9"/>
+      <drake:controller_gains p="100" d="1.2"/>
     </actuator>
   </transmission>
   <transmission name="wrist_flexion_transmission">
@@ -309,7 +309,7 @@
     </joint>
     <actuator name="wrist_flexion_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="80" d="1.2"/>
+      <drake:controller_gains p="120" d="1.5"/>
     </actuator>
   </transmission>
   <transmission name="wrist_deviation_transmission">
@@ -319,7 +319,7 @@
     </joint>
     <actuator name="wrist_deviation_actuator">
       <mechanicalReduction>1</mechanicalReduction>
-      <drake:controller_gains p="80" d="1.2"/>
+      <drake:controller_gains p="120" d="1.5"/>
     </actuator>
   </transmission>
   <frame name="hand" link="palm" xyz="0 0 -0.09126" rpy="0 0 0"/>
