@@ -190,10 +190,11 @@ def replay_script(builder: DiagramBuilder, handles: SceneHandles, scenario: Scen
     grasps = np.asarray(method.grasps, dtype=float).reshape(-1, 3)
     for k, holder in enumerate(["robot", "human"]):
         rows = grasps[grasps[:, 1] == k]
-        times = np.concatenate([[0.0], rows[:, 0], [max(scenario.duration, 1.0) + 1.0]])
+        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+        last = rows[-1, 0] + 1.0 if len(rows) else 1.0
+        times = np.concatenate([[0.0], rows[:, 0] + 1e-9, [last]])  # commands win ties at t=0
         values = np.concatenate([[-1.0], rows[:, 2], rows[-1:, 2] if len(rows) else [-1.0]])
-        order = np.argsort(times, kind="stable")
-        trajectory = PiecewisePolynomial.ZeroOrderHold(times[order], values[order][None, :])
+        trajectory = PiecewisePolynomial.ZeroOrderHold(times, values[None, :])
         source = builder.AddSystem(TrajectorySource(trajectory))
         builder.Connect(source.get_output_port(), attachment.get_grasp_input_port(holder))
 

@@ -526,6 +526,10 @@ def _validate_scripted(method: Scripted, cube_count: int, errors: list[str]) -> 
             q = np.asarray(row[1:])
             if np.any(q < lower - 1e-9) or np.any(q > upper + 1e-9):
                 errors.append(f"{where}.{field}[{i}]: joints outside their limits")
+    for holder in (0, 1):
+        times = [row[0] for row in method.grasps if row[1] == holder]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            errors.append(f"{where}.grasps: holder {holder}'s times must increase, got {times}")
     for i, (t, holder, cube) in enumerate(method.grasps):
         if t < 0 or holder not in (0, 1) or not (-1 <= cube < cube_count) or cube != int(cube):
             errors.append(

@@ -1,0 +1,12 @@
+"""Shared fixtures: scenarios are loaded from the repository's own files."""
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def repo() -> Path:
+    return REPO

@@ -1,0 +1,64 @@
+"""``hrc simulate``: the replay, summary.json, and one-line errors for bad input."""
+
+import base64
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _hrc(*args, cwd=REPO):
+    return subprocess.run(
+        [sys.executable, "-m", "diagrams.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_simulate_writes_an_offline_replay_and_a_summary(tmp_path):
+    html, out = tmp_path / "out.html", tmp_path / "d"
+    result = _hrc(
+        "simulate", "scenarios/test_small.yaml", "--html", str(html), "--out", str(out), "--quiet"
+    )
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"sim_time", "wall_time", "real_time_factor"} <= set(summary)
+    assert summary["sim_time"] == 2.0
+    assert summary["real_time_factor"] > 0
+    text = html.read_text()
+    assert len(text) > 100_000  # the viewer and the scene are inlined
+    # No network resource: no script, stylesheet, image, CSS url() or module import from a URL
+    # (the viewer's code mentions URLs only in links a user could click).
+    remote = r"""["']?(https?:)?//"""
+    assert not re.search(r"<script[^>]*\ssrc\s*=\s*" + remote, text)
+    assert not re.search(r"<link[^>]*\shref\s*=\s*" + remote, text)
+    assert not re.search(r"<img[^>]*\ssrc\s*=\s*" + remote, text)
+    assert not re.search(r"url\(\s*" + remote, text)
+    assert not re.search(r"""(import\s*\(|from)\s*["'](https?:)?//""", text)
+    # The scene and its animation are embedded as base64 msgpack commands.
+    payload = b"".join(
+        base64.b64decode(chunk)
+        for chunk in re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", text)
+    )
+    assert b"cube_00" in payload and b"human" in payload and b"ur5e" in payload
+    assert b"set_animation" in payload
+
+
+def test_bad_field_exits_2_with_a_one_line_reason(tmp_path):
+    result = _hrc("simulate", "scenarios/test_small.yaml", "--set", "human.heigth=1.6")
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1
+    assert "human.heigth: unknown field" in lines[0]
+    assert "Traceback" not in result.stderr
+
+
+def test_missing_scenario_file_exits_2():
+    result = _hrc("simulate", "scenarios/nope.yaml")
+    assert result.returncode == 2
+    assert "no such scenario file" in result.stderr

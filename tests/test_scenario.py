@@ -1,0 +1,137 @@
+"""Scenario loading: defaults, overrides, and one test per kind of bad input."""
+
+import pytest
+
+from diagrams.scenario import Hold, Scenario, ScenarioError, Scripted, load_scenario
+
+
+def test_default_scenario_loads_with_sixteen_cubes_and_sap(repo):
+    scenario = load_scenario(repo / "scenarios/default.yaml")
+    assert scenario.scene.cube_count == 16
+    assert scenario.plant_config.discrete_contact_approximation == "sap"
+    assert scenario.plant_config.time_step == pytest.approx(0.005)
+    assert isinstance(scenario.supervisor.method, Hold)
+
+
+def test_set_override_changes_one_field_and_keeps_the_rest(repo):
+    scenario = load_scenario(repo / "scenarios/default.yaml", ["human.height=1.62", "seed=7"])
+    assert scenario.human.height == pytest.approx(1.62)
+    assert scenario.seed == 7
+    assert scenario.scene.cube_count == 16
+
+
+def test_tagged_union_selects_the_method(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("supervisor:\n  method: !Scripted {grasps: [[1.0, 1, 2]]}\n")
+    scenario = load_scenario(path)
+    assert isinstance(scenario.supervisor.method, Scripted)
+    assert scenario.supervisor.method.grasps == [[1.0, 1.0, 2.0]]
+
+
+def _error(tmp_path, text: str, overrides=()) -> str:
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, overrides)
+    message = str(info.value)
+    assert str(path) in message or "--set" in message
+    return message
+
+
+def test_unknown_key_names_the_field_and_suggests_the_right_one(tmp_path):
+    message = _error(tmp_path, "human:\n  heigth: 1.6\n")
+    assert "human.heigth: unknown field" in message
+    assert "did you mean 'height'" in message
+
+
+def test_unknown_key_inside_drake_config_names_the_field(tmp_path):
+    message = _error(tmp_path, "plant_config:\n  time_stepp: 0.001\n")
+    assert "plant_config.time_stepp: unknown field" in message
+
+
+def test_scalar_for_an_array_field_is_rejected(tmp_path):
+    message = _error(tmp_path, "human:\n  base_xy: 3.0\n")
+    assert "human.base_xy: expected a list of shape (2,)" in message
+
+
+def test_wrong_array_length_is_rejected(tmp_path):
+    message = _error(tmp_path, "robot:\n  base_xyz: [0.3, 0.0]\n")
+    assert "robot.base_xyz: expected shape (3,), got 2 entries" in message
+
+
+def test_wrong_type_names_the_field(tmp_path):
+    message = _error(tmp_path, "scene:\n  cube_count: many\n")
+    assert "scene.cube_count: expected an integer" in message
+
+
+def test_absurd_height_is_rejected(tmp_path):
+    message = _error(tmp_path, "human:\n  height: 3.5\n")
+    assert "human.height: must be in [1.4, 2.1] m, got 3.5" in message
+
+
+def test_home_posture_outside_joint_limits_is_rejected(tmp_path):
+    message = _error(tmp_path, "human:\n  home_posture: [0, 0, 0, 0, 0, -1.0, 0, 0, 0]\n")
+    assert "human.home_posture[5]: elbow_flexion = -1.0 is outside its limits" in message
+
+
+def test_unknown_method_tag_lists_the_known_ones(tmp_path):
+    message = _error(tmp_path, "supervisor:\n  method: !Intnet {}\n")
+    assert "supervisor.method: unknown method '!Intnet'" in message
+    assert "!Hold" in message and "!Scripted" in message
+
+
+def test_overlapping_explicit_cubes_are_rejected(tmp_path):
+    text = "scene:\n  cube_count: 2\n  cubes: [[-0.30, 0.0, 0.0], [-0.26, 0.0, 0.0]]\n"
+    message = _error(tmp_path, text)
+    assert "scene.cubes[1]: overlaps" in message
+    assert "from cube 0" in message
+
+
+def test_explicit_cube_outside_the_shared_region_is_rejected(tmp_path):
+    text = "scene:\n  cube_count: 1\n  cubes: [[0.30, 0.0, 0.0]]\n"
+    message = _error(tmp_path, text)
+    assert "scene.cubes[0]: (0.300, 0.000) is outside scene.cube_region" in message
+
+
+def test_explicit_cube_the_human_cannot_reach_is_rejected(tmp_path, repo):
+    # The person steps back 40 cm: cubes near the robot's side are out of the hand's reach.
+    text = (repo / "scenarios/test_small.yaml").read_text()
+    message = _error(tmp_path, text, ["human.base_xy=[-1.0, 0.0]"])
+    assert "out of the human's reach" in message
+    assert "scene.cubes[" in message
+
+
+def test_region_the_robot_cannot_reach_is_rejected(tmp_path):
+    message = _error(tmp_path, "robot:\n  base_xyz: [0.44, 0.55, 0.0]\n")
+    assert "scene.cube_region[" in message
+    assert "robot's tool-down reach" in message
+
+
+def test_layout_that_cannot_be_placed_says_how_much_area_there_is(tmp_path):
+    message = _error(tmp_path, "scene:\n  min_edge_gap: 0.15\n")
+    assert "cannot place 16 cubes" in message
+    assert "shared region is 0.269 m^2" in message
+
+
+def test_missing_file_is_named():
+    with pytest.raises(ScenarioError, match="no_such.yaml: no such scenario file"):
+        load_scenario("no_such.yaml")
+
+
+def test_invalid_yaml_is_reported(tmp_path):
+    message = _error(tmp_path, "scene: [unclosed\n")
+    assert "not valid YAML" in message
+
+
+def test_bad_override_syntax_is_reported():
+    with pytest.raises(ScenarioError, match="expected KEY=VALUE"):
+        load_scenario(None, ["human.height"])
+
+
+def test_defaults_dataclass_matches_default_yaml(repo):
+    # The default YAML spells out the defaults: loading it changes nothing that matters.
+    from_file = load_scenario(repo / "scenarios/default.yaml", validate=False)
+    defaults = Scenario()
+    assert from_file.scene == defaults.scene
+    assert from_file.human == defaults.human
+    assert from_file.robot.base_xyz == defaults.robot.base_xyz
