@@ -199,7 +199,15 @@ def replay_script(builder: DiagramBuilder, handles: SceneHandles, scenario: Scen
         builder.Connect(source.get_output_port(), attachment.get_grasp_input_port(holder))
 
 
+def configure_view(meshcat: Meshcat, scenario: Scenario) -> None:
+    """Floor grid under the person's feet, no axes triad, camera on the -y side (person left)."""
+    meshcat.SetTransform("/Grid", RigidTransform([0.0, 0.0, -scenario.scene.table_height]))
+    meshcat.SetProperty("/Axes", "visible", False)
+    meshcat.SetCameraPose(np.array([-0.25, -1.55, 0.95]), np.array([-0.1, 0.12, 0.05]))
+
+
 def add_visualization(builder: DiagramBuilder, handles: SceneHandles, scenario, meshcat):
+    configure_view(meshcat, scenario)
     params = MeshcatVisualizerParams(
         publish_period=scenario.visualization.publish_period,
         role=Role.kProximity if scenario.visualization.show_collision else Role.kIllustration,

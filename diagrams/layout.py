@@ -118,7 +118,7 @@ def _conflicts(scene, x, y, yaw, placed: list[np.ndarray]) -> str | None:
 
 
 def random_layout(
-    scene, seed: int, max_restarts: int = 60, tries_per_cube: int = 400
+    scene, seed: int, max_restarts: int = 25, tries_per_cube: int = 300
 ) -> np.ndarray:
     """A seeded random layout: (cube_count, 3) rows [x, y, yaw] inside ``cube_region``.
 

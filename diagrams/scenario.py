@@ -11,7 +11,6 @@ Frames (``DESIGN.md``): world origin at the centre of the table top, z up, +x fr
 end towards the robot's end, +y to the human's left. Metres, seconds, radians.
 """
 
-
 import dataclasses as dc
 import difflib
 import math

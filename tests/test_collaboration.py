@@ -33,8 +33,12 @@ def rest_run():
     start_cubes = cube_poses(built, context)
     start_tools = _tool_positions(built, context)
     simulator.AdvanceTo(5.0)
-    return built, start_cubes, cube_poses(built, context), start_tools, _tool_positions(
-        built, context
+    return (
+        built,
+        start_cubes,
+        cube_poses(built, context),
+        start_tools,
+        _tool_positions(built, context),
     )
 
 
