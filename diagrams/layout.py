@@ -118,12 +118,13 @@ def _conflicts(scene, x, y, yaw, placed: list[np.ndarray]) -> str | None:
 
 
 def random_layout(
-    scene, seed: int, max_restarts: int = 25, tries_per_cube: int = 300
+    scene, seed: int, max_restarts: int = 25, tries_per_cube: int = 300, spawn_mask=None
 ) -> np.ndarray:
     """A seeded random layout: (cube_count, 3) rows [x, y, yaw] inside ``cube_region``.
 
     Random sequential placement with restarts; raises :class:`LayoutError` saying how much
-    region there is when no layout is found.
+    region there is when no layout is found. ``spawn_mask``: an optional test of world (x, y)
+    rows (e.g. ``ReachGrid.contains``, the person's reach grid); centres must pass it too.
     """
     region = np.asarray(scene.cube_region, dtype=float)
     lo, hi = region.min(axis=0), region.max(axis=0)
@@ -136,6 +137,8 @@ def random_layout(
                 x, y = rng.uniform(lo, hi)
                 yaw = rng.uniform(-np.pi / 4, np.pi / 4)
                 if not point_in_convex(region, np.array([x, y]))[0]:
+                    continue
+                if spawn_mask is not None and not spawn_mask(np.array([[x, y]]))[0]:
                     continue
                 if _conflicts(scene, x, y, yaw, placed) is None:
                     placed_rows.append((x, y, yaw))
@@ -157,11 +160,16 @@ def random_layout(
 
 
 def cube_layout(scenario) -> np.ndarray:
-    """The scenario's cubes as (N, 3) rows [x, y, yaw]: explicit ones, or the seeded layout."""
+    """The scenario's cubes as (N, 3) rows [x, y, yaw]: explicit ones, or the seeded layout.
+
+    A seeded layout spawns only inside the person's reach grid (``systems/reach_grid.py``).
+    """
+    from systems.reach_grid import reach_grid
+
     scene = scenario.scene
     if scene.cubes:
         return np.asarray(scene.cubes, dtype=float)
-    return random_layout(scene, scenario.seed)
+    return random_layout(scene, scenario.seed, spawn_mask=reach_grid(scenario).contains)
 
 
 def check_explicit_cubes(scenario, source: str) -> None:

@@ -1,0 +1,423 @@
+"""The human-arm generator: the paper's eqs. 1-3 as a plain core and as a LeafSystem.
+
+A task-space PID on the error to a hand reference x_des(t), plus an obstacle repulsion, mapped to
+the 9 joints by a damped pseudo-inverse of the hand's translational Jacobian with a nullspace
+pull towards a natural posture theta_sec:
+
+    e = x_des - x
+    x_dot = v_ff + Kp e + Ki int(e) + Kd de/dt + sum_obstacles v_rep
+    theta_dot = J^+ x_dot + (I - J^+ J) Kn (theta_sec - theta),   J^+ = J^T (J J^T + lambda^2 I)^-1
+
+integrated kinematically (explicit Euler) at ``substeps`` x 30 Hz (120 Hz by default). Joint
+speeds are scaled down together to respect the speed limits, then each joint is clipped so the
+position limits hold. J comes from Drake's ``CalcJacobianTranslationalVelocity`` on an arm-only
+plant (the person's base at the origin): the core works in the **base frame**.
+
+Repulsion (Khatib 1986): each obstacle point o acts only within the influence distance rho_0,
+
+    v_rep = Krep rho_0^2 (1/rho - 1/rho_0) (x - o) / rho,    rho = |x - o| < rho_0,
+
+zero and continuous at rho_0 and unbounded as rho -> 0 (so the hand cannot pass through); near
+rho_0 it is about Krep (rho_0 - rho), the paper's linear Krep (x - x_obj) law with units of 1/s,
+but it vanishes away from the obstacle instead of growing with the distance (which can run away).
+
+The reference. A fixed target (the paper's step, ``reference="step"``) makes the hand fastest
+at t = 0, unlike a person (facts.md, "Measured here"). The default (``reference="min_jerk"``)
+is a minimum-jerk ramp from the start to the target over ``duration`` s (Flash & Hogan 1985:
+bell-shaped speed peaking at mid-movement), given with its velocity as the feed-forward v_ff,
+so the hand moves like a person and the PID only corrects the tracking residual. The ramp's
+duration is the nuisance parameter (see ``diagrams/dataset.py`` for its range).
+
+One reach: 3 s at 30 Hz = a (90, 3) hand trajectory; sample k is the hand at t = k / 30 s,
+sample 0 the start.
+
+.. pydrake_system::
+    name: HumanArmGenerator
+    input_ports:
+    - hand_reference
+    - hand_reference_velocity (optional: zero)
+    - arm_state
+    - obstacle_points (optional: none)
+    - obstacle_mask (optional: all rows used)
+    output_ports:
+    - desired_state
+    - hand_position
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import functools
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from diagrams import human_model
+
+SAMPLE_RATE = 30.0  # Hz: the observations' rate
+HORIZON = 3.0  # s
+N_SAMPLES = 90  # 3 s at 30 Hz
+N_JOINTS = len(human_model.HUMAN_JOINTS)
+REFERENCES = ("min_jerk", "step")
+
+
+@dc.dataclass(frozen=True)
+class GeneratorParams:
+    """Gains and settings of the generator (the paper's gains are the defaults)."""
+
+    kp: float = 6.0  # 1/s
+    ki: float = 0.01  # 1/s^2
+    kd: float = 0.1  # dimensionless
+    krep: float = 8.5  # 1/s
+    influence_distance: float = 0.15  # rho_0, m
+    damping: float = 0.02  # lambda of the damped pseudo-inverse, m
+    k_null: float = 1.0  # nullspace pull towards theta_sec, 1/s
+    substeps: int = 4  # integration steps per 30 Hz sample (120 Hz)
+    # Joint weights of the weighted pseudo-inverse (HUMAN_JOINTS order): the trunk costs more,
+    # so the arm does most of the reach and the trunk only helps, as people do.
+    joint_weights: tuple[float, ...] = (4.0, 4.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
+
+    @property
+    def time_step(self) -> float:
+        return 1.0 / (SAMPLE_RATE * self.substeps)
+
+
+def minimum_jerk(start, target, duration: float, times) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-jerk ramp from ``start`` to ``target`` over ``duration`` s at ``times``.
+
+    Returns positions and velocities, each (len(times), 3); constant at the target afterwards.
+    """
+    start, target = np.asarray(start, dtype=float), np.asarray(target, dtype=float)
+    tau = np.clip(np.asarray(times, dtype=float) / duration, 0.0, 1.0)[:, None]
+    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+    ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / duration
+    return start + s * (target - start), ds * (target - start)
+
+
+def step_reference(start, target, times) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's fixed target: x_des = target from t = 0, no feed-forward."""
+    n = len(np.asarray(times))
+    return np.tile(np.asarray(target, dtype=float), (n, 1)), np.zeros((n, 3))
+
+
+def reference(kind: str, start, target, duration: float, times):
+    """Positions and velocities of a ``"min_jerk"`` or ``"step"`` reference at ``times``."""
+    if kind == "min_jerk":
+        return minimum_jerk(start, target, duration, times)
+    if kind == "step":
+        return step_reference(start, target, times)
+    raise ValueError(f"reference must be one of {REFERENCES}, got {kind!r}")
+
+
+def repulsion(x: np.ndarray, obstacles: np.ndarray, krep: float, rho0: float) -> np.ndarray:
+    """Sum of the Khatib-style repulsive velocities of obstacle points (M, 3) on the hand at x."""
+    if len(obstacles) == 0:
+        return np.zeros(3)
+    d = x - obstacles
+    rho = np.sqrt(np.einsum("ij,ij->i", d, d))
+    near = rho < rho0
+    if not near.any():
+        return np.zeros(3)
+    r = np.maximum(rho[near], 1e-6)
+    gain = krep * rho0 * rho0 * (1.0 / r - 1.0 / rho0) / r
+    return gain @ d[near]
+
+
+@functools.lru_cache(maxsize=8)
+def arm_plant(height: float):
+    """An arm-only MultibodyPlant of the person (base welded at the origin), built once."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    plant = MultibodyPlant(0.0)
+    (instance,) = Parser(plant).AddModelsFromString(human_model.human_urdf(height), "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(human_model.BASE_LINK, instance))
+    plant.Finalize()
+    return plant
+
+
+@dc.dataclass
+class ReachResult:
+    """One generated reach (base frame)."""
+
+    hand: np.ndarray  # (90, 3) hand positions at k / 30 s, m
+    q: np.ndarray  # (90, 9) joint positions at the same instants, rad
+    qdot_max: np.ndarray  # (9,) largest |joint speed| over the reach, rad/s
+    x_des: np.ndarray  # (90, 3) the reference at the samples, m
+
+
+class HumanArmCore:
+    """The numerical core: one step of eqs. 1-3 and whole reaches, on an arm-only plant.
+
+    Holds a scratch plant Context of its own (written before every use, so no information
+    passes between calls): one core serves any number of callers one at a time.
+    """
+
+    def __init__(
+        self,
+        height: float = human_model.DEFAULT_HEIGHT,
+        params: GeneratorParams | None = None,
+        theta_sec=None,
+    ):
+        self.height = float(height)
+        self.params = params or GeneratorParams()
+        self.theta_sec = np.asarray(
+            human_model.RELAXED_POSTURE if theta_sec is None else theta_sec, dtype=float
+        )
+        self.plant = arm_plant(self.height)
+        self._context = self.plant.CreateDefaultContext()
+        self._hand = self.plant.GetFrameByName(human_model.HAND_FRAME)
+        self._world = self.plant.world_frame()
+        self.lower = self.plant.GetPositionLowerLimits()
+        self.upper = self.plant.GetPositionUpperLimits()
+        self.speed_limits = self.plant.GetVelocityUpperLimits()
+        self._zero = np.zeros(3)
+        self._damping2 = self.params.damping**2 * np.eye(3)
+        self._inv_weights = 1.0 / np.asarray(self.params.joint_weights, dtype=float)
+        self._lower_dt = self.lower / self.params.time_step
+        self._upper_dt = self.upper / self.params.time_step
+        self._neg_speed = -self.speed_limits
+
+    def hand_position(self, q) -> np.ndarray:
+        """Forward kinematics of the hand (base frame), m."""
+        self.plant.SetPositions(self._context, q)
+        return self.plant.CalcPointsPositions(
+            self._context, self._hand, self._zero, self._world
+        ).ravel()
+
+    def hand_jacobian(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """Hand position (3,) and translational Jacobian (3, 9) at q (base frame)."""
+        plant, ctx = self.plant, self._context
+        plant.SetPositions(ctx, q)
+        x = plant.CalcPointsPositions(ctx, self._hand, self._zero, self._world).ravel()
+        J = plant.CalcJacobianTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, self._hand, self._zero, self._world, self._world
+        )
+        return x, J
+
+    def step(
+        self,
+        q: np.ndarray,
+        x_des: np.ndarray,
+        v_ff: np.ndarray,
+        integral: np.ndarray,
+        e_prev: np.ndarray | None,
+        obstacles: np.ndarray | None = None,
+        k_null: float | None = None,
+    ):
+        """One integration step from q. ``e_prev`` None: the first step (no derivative kick).
+
+        Joints whose speed would break a speed limit, or carry them past a position limit
+        within the step, are held at that bound and the rest of the task velocity is re-solved
+        on the other joints (repeated until none is out of bounds).
+
+        Returns (q_next, theta_dot, integral_next, e, x), x the hand at q.
+        """
+        p = self.params
+        dt = p.time_step
+        x, J = self.hand_jacobian(q)
+        e = x_des - x
+        if e_prev is None:
+            e_prev = e
+        integral = integral + e * dt
+        x_dot = v_ff + p.kp * e + p.ki * integral + (p.kd / dt) * (e - e_prev)
+        if obstacles is not None and len(obstacles):
+            x_dot = x_dot + repulsion(x, obstacles, p.krep, p.influence_distance)
+        d = (p.k_null if k_null is None else k_null) * (self.theta_sec - q)
+        qdot = self._resolve(J, x_dot, d, self._inv_weights)
+        q_dt = q / dt
+        lo = np.maximum(self._lower_dt - q_dt, self._neg_speed)
+        hi = np.minimum(self._upper_dt - q_dt, self.speed_limits)
+        out = (qdot < lo) | (qdot > hi)
+        if out.any():
+            free = ~out
+            for _ in range(N_JOINTS):
+                qdot = np.minimum(np.maximum(qdot, lo), hi)
+                held = ~free
+                rest = x_dot - J[:, held] @ qdot[held]
+                qdot[free] = self._resolve(J[:, free], rest, d[free], self._inv_weights[free])
+                out = free & ((qdot < lo) | (qdot > hi))
+                if not out.any():
+                    break
+                free &= ~out
+            qdot = np.minimum(np.maximum(qdot, lo), hi)
+        q_next = np.minimum(np.maximum(q + qdot * dt, self.lower), self.upper)
+        return q_next, qdot, integral, e, x
+
+    def _resolve(self, J, x_dot, d, inv_weights) -> np.ndarray:
+        """theta_dot = d + W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 (x_dot - J d)."""
+        Jw = J * inv_weights
+        return d + Jw.T @ np.linalg.solve(Jw @ J.T + self._damping2, x_dot - J @ d)
+
+    def start_posture(self, start, q_seed=None) -> np.ndarray:
+        """Joint angles that put the hand at ``start`` (base frame), by Drake IK (1 mm)."""
+        ok, q, err = human_model.human_hand_ik(
+            np.asarray(start, dtype=float), RigidTransform(), self.height, q_seed, 0.001
+        )
+        if not ok:
+            raise ValueError(f"start {np.round(start, 3)} is out of reach ({err * 100:.1f} cm)")
+        return q
+
+    def reach(
+        self,
+        target=None,
+        *,
+        q0=None,
+        start=None,
+        duration: float = 0.9,
+        reference_kind: str = "min_jerk",
+        x_des=None,
+        v_ff=None,
+        obstacles=None,
+        k_null: float | None = None,
+    ) -> ReachResult:
+        """One 3 s reach from ``q0`` (or from the IK posture at ``start``; default: home).
+
+        The reference is a ``reference_kind`` ramp to ``target`` (taking ``duration`` s), or
+        given arrays ``x_des`` (and optional ``v_ff``) sampled at the integration rate, shape
+        (90 * substeps, 3), for tracking a person's reference offline. ``obstacles``: (M, 3)
+        points. All in the base frame. Deterministic.
+        """
+        p = self.params
+        steps = (N_SAMPLES - 1) * p.substeps
+        if q0 is None:
+            q0 = (
+                np.asarray(human_model.HOME_POSTURE, dtype=float)
+                if start is None
+                else self.start_posture(start)
+            )
+        q = np.clip(np.asarray(q0, dtype=float), self.lower, self.upper)
+        x0 = self.hand_position(q)
+        times = np.arange(steps + 1) * p.time_step
+        if x_des is None:
+            if target is None:
+                raise ValueError("give a target or x_des")
+            x_des, v_ff = reference(reference_kind, x0, target, duration, times)
+        else:
+            x_des = np.asarray(x_des, dtype=float)[: steps + 1]
+            v_ff = np.zeros_like(x_des) if v_ff is None else np.asarray(v_ff, dtype=float)
+            if len(x_des) < steps + 1 or len(v_ff) < steps + 1:
+                raise ValueError(f"x_des and v_ff need {steps + 1} rows at {1 / p.time_step} Hz")
+        obstacles = None if obstacles is None else np.atleast_2d(np.asarray(obstacles, float))
+        hand = np.empty((N_SAMPLES, 3))
+        qs = np.empty((N_SAMPLES, N_JOINTS))
+        qdot_max = np.zeros(N_JOINTS)
+        integral, e_prev = np.zeros(3), None
+        for i in range(steps):
+            q_next, qdot, integral, e_prev, x = self.step(
+                q, x_des[i], v_ff[i], integral, e_prev, obstacles, k_null
+            )
+            if i % p.substeps == 0:
+                hand[i // p.substeps], qs[i // p.substeps] = x, q
+            np.maximum(qdot_max, np.abs(qdot), out=qdot_max)
+            q = q_next
+        hand[-1], qs[-1] = self.hand_position(q), q
+        return ReachResult(hand, qs, qdot_max, x_des[:: p.substeps])
+
+
+_STATE = {"q": slice(0, 9), "v": slice(9, 18), "integral": slice(18, 21), "e": slice(21, 24)}
+_STARTED = 24
+_STATE_SIZE = 25
+
+
+class HumanArmGenerator(LeafSystem):
+    """Drives the 9-DoF arm towards a hand reference (eqs. 1-3); outputs the PD's desired state.
+
+    Ports (world frame; ``X_W_base`` places the person): ``hand_reference`` (3) x_des,
+    ``hand_reference_velocity`` (3) v_ff (unconnected: zero), ``arm_state`` (18) [q, v] of the
+    arm, read at initialization to start q_cmd there; ``obstacle_points`` (3 * max_obstacles)
+    stacked points and ``obstacle_mask`` (max_obstacles) > 0.5 where a row is used (unconnected:
+    no obstacles / every row used). Outputs ``desired_state`` (18) [q_cmd, v_cmd] and
+    ``hand_position`` (3), the hand at q_cmd.
+
+    State (discrete, updated every ``params.time_step``): q_cmd (9), v_cmd (9), the error's
+    integral (3), the previous error (3), and a started flag. q_cmd is integrated kinematically
+    from the commanded state, not the measured one (no PD lag in the loop).
+    """
+
+    def __init__(
+        self,
+        height: float = human_model.DEFAULT_HEIGHT,
+        params: GeneratorParams | None = None,
+        theta_sec=None,
+        max_obstacles: int = 4,
+        X_W_base: RigidTransform | None = None,
+    ):
+        super().__init__()
+        self._core = HumanArmCore(height, params, theta_sec)
+        X = X_W_base if X_W_base is not None else RigidTransform()
+        self._R_BW = X.rotation().matrix().T
+        self._p_WB = X.translation().copy()
+        self._max_obstacles = int(max_obstacles)
+
+        self._ref = self.DeclareVectorInputPort("hand_reference", 3)
+        self._ref_v = self.DeclareVectorInputPort("hand_reference_velocity", 3)
+        self._arm_state = self.DeclareVectorInputPort("arm_state", 2 * N_JOINTS)
+        self._obstacles = self.DeclareVectorInputPort("obstacle_points", 3 * self._max_obstacles)
+        self._obstacle_mask = self.DeclareVectorInputPort("obstacle_mask", self._max_obstacles)
+
+        initial = np.zeros(_STATE_SIZE)
+        initial[_STATE["q"]] = human_model.HOME_POSTURE
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._core.params.time_step, 0.0, self._update)
+        ticket = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "desired_state", BasicVector(2 * N_JOINTS), self._calc_desired_state, ticket
+        )
+        self.DeclareVectorOutputPort(
+            "hand_position", BasicVector(3), self._calc_hand_position, ticket
+        )
+
+    @property
+    def core(self) -> HumanArmCore:
+        """The plain numerical core this system wraps."""
+        return self._core
+
+    @property
+    def core_limits(self) -> tuple[np.ndarray, np.ndarray]:
+        """Joint position limits (lower, upper), rad."""
+        return self._core.lower, self._core.upper
+
+    def _to_base(self, p_W: np.ndarray) -> np.ndarray:
+        return self._R_BW @ (p_W - self._p_WB)
+
+    def _initialize(self, context, discrete_state):
+        q0 = self._arm_state.Eval(context)[:N_JOINTS]
+        s = np.zeros(_STATE_SIZE)
+        s[_STATE["q"]] = np.clip(q0, self._core.lower, self._core.upper)
+        discrete_state.set_value(self._state, s)
+
+    def _obstacle_rows(self, context) -> np.ndarray | None:
+        if not self._obstacles.HasValue(context):
+            return None
+        rows = np.asarray(self._obstacles.Eval(context)).reshape(self._max_obstacles, 3)
+        if self._obstacle_mask.HasValue(context):
+            rows = rows[np.asarray(self._obstacle_mask.Eval(context)) > 0.5]
+        return (rows - self._p_WB) @ self._R_BW.T
+
+    def _update(self, context, discrete_state):
+        s = context.get_discrete_state(self._state).get_value()
+        x_des = self._to_base(np.asarray(self._ref.Eval(context)))
+        v_ff = (
+            self._R_BW @ np.asarray(self._ref_v.Eval(context))
+            if self._ref_v.HasValue(context)
+            else np.zeros(3)
+        )
+        e_prev = s[_STATE["e"]] if s[_STARTED] > 0.5 else None
+        q_next, qdot, integral, e, _x = self._core.step(
+            s[_STATE["q"]], x_des, v_ff, s[_STATE["integral"]], e_prev,
+            self._obstacle_rows(context),
+        )  # fmt: skip
+        out = np.concatenate([q_next, qdot, integral, e, [1.0]])
+        discrete_state.set_value(self._state, out)
+
+    def _calc_desired_state(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[:18])
+
+    def _calc_hand_position(self, context, output):
+        q = context.get_discrete_state(self._state).get_value()[_STATE["q"]]
+        p_B = self._core.hand_position(q)
+        output.SetFromVector(self._R_BW.T @ p_B + self._p_WB)

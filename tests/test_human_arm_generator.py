@@ -1,0 +1,147 @@
+"""The generator's plain core (eqs. 1-3): reaching, limits, repulsion, nullspace, tracking."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from diagrams import human_model
+from diagrams.scenario import load_scenario
+from systems import reach_grid as rg
+from systems.human_arm_generator import (
+    N_SAMPLES,
+    GeneratorParams,
+    HumanArmCore,
+    minimum_jerk,
+    repulsion,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+HOME = np.asarray(human_model.HOME_POSTURE)
+
+
+@pytest.fixture(scope="module")
+def core():
+    return HumanArmCore()
+
+
+@pytest.fixture(scope="module")
+def grid():
+    return rg.reach_grid(load_scenario(REPO / "scenarios/default.yaml"))
+
+
+@pytest.fixture(scope="module")
+def reaches(core, grid):
+    """Reaches from home to 200 seeded cells of the reach grid (base frame)."""
+    rng = np.random.default_rng(200)
+    targets = grid.cells_base[rng.choice(len(grid), 200, replace=False)]
+    durations = rng.uniform(0.6, 1.2, size=200)
+    return targets, [core.reach(t, duration=d) for t, d in zip(targets, durations, strict=True)]
+
+
+def _segment_distances(path: np.ndarray, point: np.ndarray) -> np.ndarray:
+    """Distance from ``point`` to each segment between consecutive path samples."""
+    a, b = path[:-1], path[1:]
+    t = np.clip(np.sum((point - a) * (b - a), axis=1) / np.sum((b - a) ** 2, axis=1), 0, 1)
+    return np.linalg.norm(a + t[:, None] * (b - a) - point, axis=1)
+
+
+def test_98_percent_of_200_seeded_reachable_cells_are_reached_from_home_within_1cm(reaches):
+    targets, results = reaches
+    final = np.array(
+        [np.linalg.norm(r.hand[-1] - t) for t, r in zip(targets, results, strict=True)]
+    )
+    assert np.mean(final <= 0.01) >= 0.98
+    assert all(r.hand.shape == (N_SAMPLES, 3) for r in results)
+
+
+def test_no_joint_leaves_its_limits_or_exceeds_its_speed_limit(core, reaches):
+    _targets, results = reaches
+    for r in results:
+        assert np.all(r.q >= core.lower - 1e-12) and np.all(r.q <= core.upper + 1e-12)
+        assert np.all(r.qdot_max <= core.speed_limits + 1e-9)
+        # The 30 Hz samples agree: no joint moves faster than its limit between them.
+        assert np.all(np.abs(np.diff(r.q, axis=0)) * 30.0 <= core.speed_limits + 1e-9)
+    # The paper's step reference asks for the largest speeds: the limits hold there too.
+    r = core.reach(np.array([0.65, 0.3, 0.9225]), reference_kind="step")
+    assert r.qdot_max.max() == pytest.approx(core.speed_limits.max(), rel=0.05)  # saturated
+    assert np.all(r.qdot_max <= core.speed_limits + 1e-9)
+
+
+def test_the_trajectory_starts_at_the_start(core):
+    start = core.hand_position(HOME) + np.array([0.03, -0.04, 0.02])
+    r = core.reach(np.array([0.45, 0.1, 0.9225]), start=start)
+    assert np.linalg.norm(r.hand[0] - start) <= 0.001
+    r_home = core.reach(np.array([0.45, 0.1, 0.9225]))
+    np.testing.assert_allclose(r_home.hand[0], core.hand_position(HOME), atol=1e-12)
+
+
+def test_reaches_are_deterministic(core):
+    a = core.reach(np.array([0.5, 0.3, 0.9225]), duration=0.8)
+    b = core.reach(np.array([0.5, 0.3, 0.9225]), duration=0.8)
+    np.testing.assert_array_equal(a.hand, b.hand)
+
+
+def test_min_jerk_reference_peaks_mid_reach_and_the_papers_step_at_the_start(core):
+    target = np.array([0.5, 0.25, 0.9225])
+    speed_mj = np.linalg.norm(np.diff(core.reach(target, duration=0.9).hand, axis=0), axis=1)
+    speed_step = np.linalg.norm(
+        np.diff(core.reach(target, reference_kind="step").hand, axis=0), axis=1
+    )
+    assert 0.35 <= (np.argmax(speed_mj) + 0.5) / 30 / 0.9 <= 0.65  # bell-shaped, like a person
+    assert np.argmax(speed_step) <= 1  # the fixed target: fastest at t = 0
+    assert speed_mj[0] < 0.05 * speed_mj.max()
+
+
+@pytest.mark.parametrize("target", [(0.5, 0.2, 0.9225), (0.45, -0.1, 0.9225), (0.35, 0.45, 0.9225)])
+def test_repulsion_moves_the_path_3cm_from_an_obstacle_on_the_straight_line(core, target):
+    target = np.asarray(target)
+    x0 = core.hand_position(HOME)
+    obstacle = x0 + 0.5 * (target - x0)
+    free = core.reach(target).hand
+    assert _segment_distances(free, obstacle).min() < 0.01  # without it the hand runs through
+    r = core.reach(target, obstacles=[obstacle])
+    assert _segment_distances(r.hand, obstacle).min() >= 0.03
+    # It never diverges: the hand stays near the task and still ends within 1 cm of the target.
+    assert np.all(np.linalg.norm(r.hand - target, axis=1) <= np.linalg.norm(x0 - target) + 0.1)
+    assert np.linalg.norm(r.hand[-1] - target) <= 0.01
+
+
+def test_repulsion_acts_only_within_the_influence_distance_and_grows_towards_the_obstacle():
+    o = np.zeros((1, 3))
+    rho0 = GeneratorParams().influence_distance
+    far = repulsion(np.array([rho0 + 1e-3, 0, 0]), o, 8.5, rho0)
+    edge = repulsion(np.array([rho0 - 1e-6, 0, 0]), o, 8.5, rho0)
+    near = repulsion(np.array([0.05, 0, 0]), o, 8.5, rho0)
+    nearer = repulsion(np.array([0.02, 0, 0]), o, 8.5, rho0)
+    assert np.all(far == 0.0) and np.linalg.norm(edge) < 1e-3  # continuous at rho_0
+    assert near[0] > 0 and nearer[0] > near[0]  # pushes away, harder when closer
+    assert repulsion(np.array([0.5, 0, 0]), np.zeros((0, 3)), 8.5, rho0).tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("target", [(0.5, 0.2, 0.9225), (0.45, -0.1, 0.9225), (0.6, 0.4, 0.9225)])
+def test_the_nullspace_term_keeps_the_posture_nearer_theta_sec(core, target):
+    target = np.asarray(target)
+    with_null = core.reach(target)
+    without = core.reach(target, k_null=0.0)
+    d_with = np.linalg.norm(with_null.q - core.theta_sec, axis=1)
+    d_without = np.linalg.norm(without.q - core.theta_sec, axis=1)
+    assert d_with[-1] < d_without[-1] - 0.01
+    assert d_with.mean() < d_without.mean()
+    assert np.linalg.norm(with_null.hand[-1] - target) <= 0.01  # the task itself is kept
+
+
+@pytest.mark.parametrize("duration", [0.6, 0.8, 1.1])
+def test_with_feed_forward_the_arm_tracks_a_minimum_jerk_reference_within_1cm(core, duration):
+    p = core.params
+    t = np.arange((N_SAMPLES - 1) * p.substeps + 1) * p.time_step
+    x0 = core.hand_position(HOME)
+    x_des, v_ff = minimum_jerk(x0, np.array([0.55, 0.3, 0.9225]), duration, t)
+    # A person's reach lifts the hand on the way: add a 6 cm bump (with its velocity).
+    tau = np.clip(t / duration, 0, 1)
+    x_des[:, 2] += 0.06 * np.sin(np.pi * tau) ** 2
+    v_ff[:, 2] += 0.06 * np.pi / duration * np.sin(2 * np.pi * tau) * (t < duration)
+    tracked = core.reach(x_des=x_des, v_ff=v_ff)
+    assert np.linalg.norm(tracked.hand - x_des[:: p.substeps], axis=1).max() <= 0.01
+    lagging = core.reach(x_des=x_des)  # the PID alone lags the moving reference
+    assert np.linalg.norm(lagging.hand - x_des[:: p.substeps], axis=1).max() > 0.03
