@@ -26,15 +26,20 @@ from pydrake.geometry import (
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
+from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams import human_model, scene_models, ur5e_model
 from diagrams.layout import cube_layout, human_base_pose, robot_base_pose
-from diagrams.scenario import Scenario, Scripted
+from diagrams.scenario import Scenario, Scripted, SoloRobot
+from systems import packing_task
 from systems.attachment import SpatialForceAttachment, apply_collision_policy
+from systems.cube_poses import CubePoses
+from systems.solo_robot_supervisor import SoloRobotSupervisor
+from systems.task_logger import TaskLog, TaskLogger
+from systems.ur5e_differential_ik import MotionLimits, Ur5eDifferentialIk
 
 
 def make_meshcat() -> Meshcat:
@@ -69,6 +74,8 @@ class CollaborationDiagram:
     attachment: SpatialForceAttachment
     meshcat: Meshcat | None
     visualizer: MeshcatVisualizer | None
+    logger: TaskLogger | None = None
+    controller: Ur5eDifferentialIk | None = None  # the robot's, where the method has one
 
 
 def add_scene(builder: DiagramBuilder, scenario: Scenario) -> SceneHandles:
@@ -157,22 +164,40 @@ def add_attachment(builder: DiagramBuilder, handles: SceneHandles, scenario: Sce
 
 
 def hold_home(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
-    """The ``Hold`` method: both arms' PDs hold home; nobody grasps."""
+    """The ``Hold`` method: both arms' PDs hold home; nobody grasps.
+
+    Returns each agent's status output port (``{"robot": port, "human": port}``), idle here.
+    """
     plant = handles.plant
     for instance, q in [
         (handles.human, scenario.human.home_posture),
         (handles.ur5e, scenario.robot.home_posture),
     ]:
-        desired = np.concatenate([q, np.zeros(len(q))])
-        source = builder.AddSystem(ConstantVectorSource(desired))
-        builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(instance))
+        _hold_posture(builder, plant, instance, q)
     for holder in attachment.holder_names():
         release = builder.AddSystem(ConstantVectorSource([-1.0]))
         builder.Connect(release.get_output_port(), attachment.get_grasp_input_port(holder))
+    return {agent: _idle_status(builder) for agent in ("robot", "human")}
+
+
+def _hold_posture(builder: DiagramBuilder, plant, instance, q) -> None:
+    """The arm's PD holds the posture ``q``."""
+    desired = np.concatenate([q, np.zeros(len(q))])
+    source = builder.AddSystem(ConstantVectorSource(desired))
+    builder.Connect(source.get_output_port(), plant.get_desired_state_input_port(instance))
+
+
+def _idle_status(builder: DiagramBuilder):
+    """An agent status output that says idle at home, holding nothing, from t = 0."""
+    return builder.AddSystem(ConstantVectorSource(packing_task.idle_status())).get_output_port()
 
 
 def replay_script(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
-    """The ``Scripted`` method: joint waypoints through the PDs, timed grasp commands."""
+    """The ``Scripted`` method: joint waypoints through the PDs, timed grasp commands.
+
+    Returns each agent's status output port: the script's ``phases`` rows (idle before the
+    first), with each phase's exact start time.
+    """
     method = scenario.supervisor.method
     plant = handles.plant
     for instance, home, rows in [
@@ -197,6 +222,116 @@ def replay_script(builder: DiagramBuilder, handles: SceneHandles, scenario: Scen
         trajectory = PiecewisePolynomial.ZeroOrderHold(times, values[None, :])
         source = builder.AddSystem(TrajectorySource(trajectory))
         builder.Connect(source.get_output_port(), attachment.get_grasp_input_port(holder))
+    phases = np.asarray(method.phases, dtype=float).reshape(-1, 4)
+    statuses = {}
+    for k, agent in enumerate(["robot", "human"]):
+        rows = phases[phases[:, 1] == k]
+        if len(rows) == 0:
+            statuses[agent] = _idle_status(builder)
+            continue
+        rows = rows[np.argsort(rows[:, 0], kind="stable")]
+        values = [packing_task.idle_status()]
+        for t, _holder, phase, cube in rows:
+            status = packing_task.idle_status(t)
+            status[packing_task.STATUS_PHASE] = phase
+            status[packing_task.STATUS_CUBE] = cube
+            status[packing_task.STATUS_DONE] = 1.0 if phase == packing_task.IDLE else 0.0
+            values.append(status)
+        values.append(values[-1])
+        times = np.concatenate([[0.0], rows[:, 0] + 1e-9, [rows[-1, 0] + 1.0]])
+        trajectory = PiecewisePolynomial.ZeroOrderHold(times, np.array(values).T)
+        statuses[agent] = builder.AddSystem(TrajectorySource(trajectory)).get_output_port()
+    return statuses
+
+
+def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
+    """The ``SoloRobot`` method: the robot's controller packs every cube; the human holds home.
+
+    Returns the agents' status output ports and the robot's controller.
+    """
+    plant = handles.plant
+    robot = scenario.robot
+    box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
+    cube_poses = builder.AddNamedSystem("cube_poses", CubePoses(handles.cube_bodies))
+    builder.Connect(plant.get_body_poses_output_port(), cube_poses.GetInputPort("body_poses"))
+    limits = MotionLimits(
+        tcp_speed=robot.tcp_speed,
+        tcp_acceleration=robot.tcp_acceleration,
+        grasp_dwell=robot.grasp_dwell,
+        release_dwell=robot.release_dwell,
+    )
+    controller = builder.AddNamedSystem(
+        "ur5e_differential_ik",
+        Ur5eDifferentialIk(
+            robot_base_pose(scenario),
+            robot.home_posture,
+            box,
+            len(handles.cube_bodies),
+            scenario.scene.cube_size,
+            limits,
+            robot.control_period,
+        ),
+    )
+    supervisor = builder.AddNamedSystem(
+        "solo_robot_supervisor",
+        SoloRobotSupervisor(
+            len(handles.cube_bodies),
+            box,
+            robot.base_xyz[:2],
+            robot.control_period,
+            scenario.supervisor.method.max_attempts,
+        ),
+    )
+    cube_port = cube_poses.GetOutputPort("cube_poses")
+    builder.Connect(
+        supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
+    )
+    builder.Connect(cube_port, controller.GetInputPort("cube_poses"))
+    builder.Connect(cube_port, supervisor.GetInputPort("cube_poses"))
+    builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
+    builder.Connect(
+        plant.get_state_output_port(handles.ur5e), controller.GetInputPort("robot_state")
+    )
+    builder.Connect(
+        attachment.get_attached_output_port("robot"), controller.GetInputPort("robot_attached")
+    )
+    builder.Connect(
+        controller.GetOutputPort("desired_state"), plant.get_desired_state_input_port(handles.ur5e)
+    )
+    builder.Connect(
+        controller.GetOutputPort("grasp_command"), attachment.get_grasp_input_port("robot")
+    )
+    _hold_posture(builder, plant, handles.human, scenario.human.home_posture)
+    release = builder.AddSystem(ConstantVectorSource([-1.0]))
+    builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("human"))
+    statuses = {"robot": controller.GetOutputPort("status"), "human": _idle_status(builder)}
+    return statuses, controller
+
+
+def add_task_logger(
+    builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment, statuses
+):
+    """The task logger, reading both agents' statuses, the attachment and the plant."""
+    plant = handles.plant
+    ur5e_links = [plant.GetFrameByName(name, handles.ur5e) for name in ur5e_model.UR5E_LINKS]
+    logger = builder.AddNamedSystem(
+        "task_logger",
+        TaskLogger(
+            plant,
+            handles.cube_bodies,
+            packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL),
+            hand_frame=plant.GetFrameByName(human_model.HAND_FRAME, handles.human),
+            robot_frames=[*ur5e_links, plant.GetFrameByName("tcp", handles.gripper)],
+            period=scenario.robot.control_period,
+        ),
+    )
+    for agent, port in statuses.items():
+        builder.Connect(port, logger.GetInputPort(f"{agent}_status"))
+        builder.Connect(
+            attachment.get_attached_output_port(agent), logger.GetInputPort(f"{agent}_attached")
+        )
+    builder.Connect(plant.get_body_poses_output_port(), logger.GetInputPort("body_poses"))
+    return logger
 
 
 def configure_view(meshcat: Meshcat, scenario: Scenario) -> None:
@@ -221,17 +356,29 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
     builder = DiagramBuilder()
     handles = add_scene(builder, scenario)
     attachment = add_attachment(builder, handles, scenario)
+    controller = None
     if isinstance(scenario.supervisor.method, Scripted):
-        replay_script(builder, handles, scenario, attachment)
+        statuses = replay_script(builder, handles, scenario, attachment)
+    elif isinstance(scenario.supervisor.method, SoloRobot):
+        statuses, controller = solo_robot(builder, handles, scenario, attachment)
     else:
-        hold_home(builder, handles, scenario, attachment)
+        statuses = hold_home(builder, handles, scenario, attachment)
+    logger = add_task_logger(builder, handles, scenario, attachment, statuses)
     visualizer = None
     if meshcat is not None:
         visualizer = add_visualization(builder, handles, scenario, meshcat)
     diagram = builder.Build()
     diagram.set_name("collaboration")
     return CollaborationDiagram(
-        diagram, handles.plant, handles.scene_graph, handles, attachment, meshcat, visualizer
+        diagram,
+        handles.plant,
+        handles.scene_graph,
+        handles,
+        attachment,
+        meshcat,
+        visualizer,
+        logger,
+        controller,
     )
 
 
@@ -245,20 +392,46 @@ class SimulationResult:
     wall_time: float
     cube_poses_initial: np.ndarray  # (N, 7) [qw qx qy qz x y z] per cube
     cube_poses_final: np.ndarray
+    log: TaskLog | None = None  # the task logger's record
 
     @property
     def real_time_factor(self) -> float:
         return self.sim_time / self.wall_time if self.wall_time > 0 else float("inf")
 
+    @property
+    def success(self) -> bool:
+        """Every cube rests in the box and both agents are home; False on a timeout."""
+        return self.log is not None and self.log.finished
+
     def summary(self) -> dict:
-        return {
+        """The run's figures; ``T`` is None (``null``) when the run timed out (a failure)."""
+        log = self.log
+        out = {
             "method": self.method,
             "seed": self.seed,
+            "success": self.success,
+            "T": None if log is None else log.T,
+            "cubes_in_box": None if log is None else log.cubes_in_box,
+            "cubes": len(self.cube_poses_final),
+            "conflicts": 0 if log is None else log.conflicts,
+            "min_separation": None if log is None else log.min_separation,
             "sim_time": self.sim_time,
             "wall_time": self.wall_time,
             "real_time_factor": self.real_time_factor,
-            "cubes": len(self.cube_poses_final),
+            "phases": {} if log is None else log.phases,
         }
+        if not self.success:
+            out["failure"] = (
+                f"timeout: {out['cubes_in_box']} of {out['cubes']} cubes rest in the box "
+                f"after {self.sim_time:.1f} s"
+            )
+        return out
+
+
+def method_name(method) -> str:
+    """The method's name in snake case (``SoloRobot`` -> ``solo_robot``)."""
+    name = type(method).__name__
+    return "".join("_" + c.lower() if c.isupper() else c for c in name).lstrip("_")
 
 
 def cube_poses(built: CollaborationDiagram, context) -> np.ndarray:
@@ -275,7 +448,8 @@ def simulate(
     html: str | Path | None = None,
     progress: Callable[[float, float], None] | None = None,
 ) -> SimulationResult:
-    """Runs ``scenario`` for ``duration`` (default: the scenario's) simulated seconds.
+    """Runs ``scenario`` until the task is done, or for ``duration`` (default: the scenario's)
+    simulated seconds, a timeout (the result says so: ``success`` False, ``T`` None).
 
     ``html`` writes Meshcat's self-contained replay (a Meshcat is made if none is given);
     ``progress(t, duration)`` is called about every 0.1 s of simulated time.
@@ -289,6 +463,15 @@ def simulate(
     if built.visualizer is not None and html is not None:
         built.visualizer.StartRecording(set_transforms_while_recording=meshcat is not None)
     context = simulator.get_mutable_context()
+    logger = built.logger
+    logger_context = logger.GetMyContextFromRoot(context)
+
+    def monitor(root_context):
+        if logger.finished(logger_context):
+            return EventStatus.ReachedTermination(logger, "every cube rests in the box")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
     simulator.Initialize()
     initial = cube_poses(built, context)
     start = time.perf_counter()
@@ -296,19 +479,22 @@ def simulate(
     chunk = 0.1
     while t < duration - 1e-12:
         t = min(duration, t + chunk)
-        simulator.AdvanceTo(t)
+        status = simulator.AdvanceTo(t)
         if progress is not None:
-            progress(t, duration)
+            progress(context.get_time(), duration)
+        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+            break
     wall = time.perf_counter() - start
     if built.visualizer is not None and html is not None:
         built.visualizer.StopRecording()
         built.visualizer.PublishRecording()
         Path(html).write_text(meshcat.StaticHtml())
     return SimulationResult(
-        method=type(scenario.supervisor.method).__name__,
+        method=method_name(scenario.supervisor.method),
         seed=scenario.seed,
         sim_time=context.get_time(),
         wall_time=wall,
         cube_poses_initial=initial,
         cube_poses_final=cube_poses(built, context),
+        log=logger.read(logger_context),
     )

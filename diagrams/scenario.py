@@ -109,6 +109,15 @@ class RobotConfig:
     home_posture: list[float] = dc.field(
         default_factory=lambda: list(ur5e_model.HOME_POSTURE), metadata=_shape(6)
     )
+    # Top TCP speed along a segment, m/s, and its acceleration and braking, m/s^2 (calibrated so
+    # one pick-and-place takes the paper's 4.03 s on the default scene).
+    tcp_speed: float = 1.0
+    tcp_acceleration: float = 4.5
+    # The soft gripper's closing and opening times, s.
+    grasp_dwell: float = 0.25
+    release_dwell: float = 0.2
+    # Controller (differential IK) update period, s.
+    control_period: float = 0.01
 
 
 @dc.dataclass
@@ -138,10 +147,22 @@ class Scripted:
     robot_waypoints: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 7))
     # Grasp commands, rows [t, holder, cube]: holder 0 robot, 1 human; cube -1 releases.
     grasps: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 3))
+    # Ground-truth phases the script claims, rows [t, holder, phase, cube] (phase codes of
+    # systems/packing_task.py: 0 idle .. 5 retreat); each holds until the holder's next row.
+    phases: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 4))
+
+
+@dc.dataclass
+class SoloRobot:
+    """The robot packs every cube into the box by itself, nearest to its base first; the human
+    stays home (the paper's "solo robot" baseline)."""
+
+    # How many times one cube may be commanded before the robot gives it up.
+    max_attempts: int = 3
 
 
 # The supervisor's methods; later issues add the task methods to this union.
-SupervisorMethod = typing.Union[Hold, Scripted]  # noqa: UP007 (Drake's YAML needs typing.Union)
+SupervisorMethod = typing.Union[Hold, Scripted, SoloRobot]  # noqa: UP007 (Drake's YAML needs typing.Union)
 
 
 @dc.dataclass
@@ -484,6 +505,21 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
                 f"{field}[{i}]",
                 f"{names[i]} = {value} is outside its limits [{lo:.3f}, {hi:.3f}]",
             )
+    for field, value, lo, hi in [
+        ("robot.tcp_speed", r.tcp_speed, 0.05, 2.0),
+        ("robot.tcp_acceleration", r.tcp_acceleration, 0.1, 20.0),
+        ("robot.grasp_dwell", r.grasp_dwell, 0.0, 2.0),
+        ("robot.release_dwell", r.release_dwell, 0.0, 2.0),
+        ("robot.control_period", r.control_period, 0.001, 0.05),
+    ]:
+        _require(errors, lo <= value <= hi, field, f"must be in [{lo}, {hi}], got {value}")
+    if isinstance(scenario.supervisor.method, SoloRobot):
+        _require(
+            errors,
+            scenario.supervisor.method.max_attempts >= 1,
+            "supervisor.method.max_attempts",
+            f"must be at least 1, got {scenario.supervisor.method.max_attempts}",
+        )
     if isinstance(scenario.supervisor.method, Scripted):
         _validate_scripted(scenario.supervisor.method, s.cube_count, errors)
     region = np.asarray(s.cube_region, dtype=float)
@@ -534,6 +570,22 @@ def _validate_scripted(method: Scripted, cube_count: int, errors: list[str]) -> 
             errors.append(
                 f"{where}.grasps[{i}]: expected [t >= 0, holder 0 (robot) or 1 (human), "
                 f"cube in -1..{cube_count - 1}], got {[t, holder, cube]}"
+            )
+    for holder in (0, 1):
+        times = [row[0] for row in method.phases if row[1] == holder]
+        if any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            errors.append(f"{where}.phases: holder {holder}'s times must increase, got {times}")
+    for i, (t, holder, phase, cube) in enumerate(method.phases):
+        if (
+            t < 0
+            or holder not in (0, 1)
+            or phase not in range(6)
+            or not (-1 <= cube < cube_count)
+            or cube != int(cube)
+        ):
+            errors.append(
+                f"{where}.phases[{i}]: expected [t >= 0, holder 0 or 1, phase 0..5, "
+                f"cube in -1..{cube_count - 1}], got {[t, holder, phase, cube]}"
             )
 
 

@@ -1,0 +1,264 @@
+"""The task logger: both agents' ground-truth phase intervals, the cubes resting in the box, the
+end of the run, and the safety figures the paper only claims.
+
+Each agent (``robot``, ``human``) publishes the status vector of :mod:`systems.packing_task`,
+whose ``phase_start`` entry is the exact time its current phase began; the logger closes the
+previous interval at that time, so intervals are exact whatever the logger's period. A cube
+rests in the box when its centre lies over the box's inner footprint and below the rim, nobody
+holds it (the attachment says), and it moved slower than ``rest_speed`` since the last tick
+(its displacement over the period: contact jitter in a stack does not count as motion); it rests
+since the first logger tick of an unbroken run of such ticks.
+
+The run is finished when every cube rests in the box and both agents are idle at home (their
+status says ``done``): ``finish_time`` is the latest of the agents' idle starts (the end of the
+last retreat) and the cubes' rest times; ``T`` runs from the first motion of either agent (the
+first non-idle phase start) to ``finish_time``. A run that never finishes is a timeout, a failure.
+
+Safety figures, sampled every period: ``min_separation``, the smallest distance from the human's
+hand point to the robot's link-axis polyline (the origins of its links from the shoulder out,
+then the gripper's tcp), m, or None without a human; ``conflicts``, the number of times both the
+hand and the tcp came within ``conflict_radius`` of the same cube (one part of the same-cube
+conflict of ``facts.md``; the commitment part needs the simulated human's gaze, a later issue).
+
+All records live in one discrete state vector of fixed capacity (``capacity`` intervals per agent).
+
+.. pydrake_system::
+    name: TaskLogger
+    input_ports:
+    - robot_status              (6)
+    - human_status              (6)
+    - robot_attached            (1: the cube the attachment holds for the robot, or -1)
+    - human_attached            (1)
+    - body_poses
+    output_ports:
+    - cubes_in_box              (N: 1 where the cube rests in the box)
+    - task_finished             (1)
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from collections.abc import Sequence
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems import packing_task as task
+
+AGENTS = ("robot", "human")
+_FINISHED, _FINISH_TIME, _FIRST_MOTION, _MIN_SEPARATION, _CONFLICTS, _CONFLICT_ON = range(6)
+_HEADER = 6
+_AGENT_HEADER = 4  # current phase, cube, start, number of closed intervals
+_NO_SEPARATION = 1e9
+
+
+def point_polyline_distance(point: np.ndarray, vertices: np.ndarray) -> float:
+    """Distance from ``point`` (3,) to the polyline through ``vertices`` (M, 3)."""
+    a, b = vertices[:-1], vertices[1:]
+    ab = b - a
+    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    s = np.clip(np.sum((point - a) * ab, axis=1) / denom, 0.0, 1.0)
+    d = point - (a + s[:, None] * ab)
+    return float(np.sqrt(np.min(np.sum(d * d, axis=1))))
+
+
+@dc.dataclass
+class TaskLog:
+    """What the logger recorded, read from a Context by :meth:`TaskLogger.read`."""
+
+    finished: bool
+    T: float | None  # s, from the first motion to the finish; None on a timeout
+    first_motion: float | None
+    finish_time: float | None
+    cubes_in_box: int
+    phases: dict[str, list[list]]  # agent -> [[phase name, start, end, cube], ...]
+    min_separation: float | None
+    conflicts: int
+
+
+class TaskLogger(LeafSystem):
+    """Records phases, cubes at rest in the box, the run's end and the separation figures.
+
+    Args:
+        plant: the finalized scene plant (for body indices).
+        cube_bodies: the cubes, in the order the agents index them.
+        box: the :class:`~systems.packing_task.BoxRegion`.
+        hand_frame: the human's hand frame, or None when there is no human.
+        robot_frames: frames whose origins, in order, trace the robot's links out to the tcp.
+        period: sampling period, s (the controllers').
+        rest_speed: a cube slower than this rests, m/s.
+        conflict_radius: hand and tcp both this close to one cube is a conflict, m.
+        capacity: intervals stored per agent.
+    """
+
+    def __init__(
+        self,
+        plant,
+        cube_bodies: Sequence,
+        box: task.BoxRegion,
+        hand_frame=None,
+        robot_frames: Sequence = (),
+        period: float = 0.01,
+        rest_speed: float = 0.02,
+        conflict_radius: float = 0.05,
+        capacity: int = 400,
+    ):
+        super().__init__()
+        self._cubes = [int(b.index()) for b in cube_bodies]
+        self._box = box
+        self._rest_speed = rest_speed
+        self._conflict_radius = conflict_radius
+        self._capacity = capacity
+        self._hand = None if hand_frame is None else self._frame_data(hand_frame)
+        self._robot = [self._frame_data(f) for f in robot_frames]
+        n = len(self._cubes)
+        self._agent_size = _AGENT_HEADER + 4 * capacity
+        self._cube_base = _HEADER + len(AGENTS) * self._agent_size
+        self._n = n
+
+        self._status_ports = [
+            self.DeclareVectorInputPort(f"{agent}_status", task.STATUS_SIZE) for agent in AGENTS
+        ]
+        self._attached_ports = [
+            self.DeclareVectorInputPort(f"{agent}_attached", 1) for agent in AGENTS
+        ]
+        self._poses = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()])
+        )
+        self._period = period
+        initial = np.zeros(self._cube_base + 5 * n)  # rest flags, rest times, last positions
+        initial[self._cube_base + 2 * n :] = np.nan
+        initial[_FIRST_MOTION] = -1.0
+        initial[_MIN_SEPARATION] = _NO_SEPARATION
+        for k in range(len(AGENTS)):
+            initial[_HEADER + k * self._agent_size] = -1.0  # no phase seen yet
+        self._state = self.DeclareDiscreteState(initial)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        xd = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "cubes_in_box",
+            BasicVector(n),
+            lambda c, out: out.SetFromVector(self._x(c)[self._cube_base : self._cube_base + n]),
+            xd,
+        )
+        self.DeclareVectorOutputPort(
+            "task_finished",
+            BasicVector(1),
+            lambda c, out: out.SetAtIndex(0, self._x(c)[_FINISHED]),
+            xd,
+        )
+
+    @staticmethod
+    def _frame_data(frame):
+        return int(frame.body().index()), frame.GetFixedPoseInBodyFrame().translation()
+
+    def _x(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state).value()
+
+    def finished(self, context) -> bool:
+        """Whether the run has finished (every cube at rest in the box, both agents home)."""
+        return bool(self._x(context)[_FINISHED] > 0.5)
+
+    # ----------------------------------------------------------------------------- update
+    def _point(self, poses, data) -> np.ndarray:
+        body, p_B = data
+        return poses[body].multiply(p_B)
+
+    def _update(self, context, discrete_state):
+        x = self._x(context).copy()
+        t = context.get_time()
+        statuses = [port.Eval(context) for port in self._status_ports]
+        for k, status in enumerate(statuses):
+            self._record_phase(x, k, status)
+        poses = self._poses.Eval(context)
+        n, base = self._n, self._cube_base
+        positions = np.array([poses[i].translation() for i in self._cubes]).reshape(n, 3)
+        last = x[base + 2 * n : base + 5 * n].reshape(n, 3)
+        speeds = np.sqrt(np.sum((positions - last) ** 2, axis=1)) / self._period
+        speeds[np.isnan(speeds)] = np.inf
+        x[base + 2 * n : base + 5 * n] = positions.reshape(-1)
+        held = {int(round(port.Eval(context)[0])) for port in self._attached_ports}
+        resting = self._box.contains(positions) & (speeds < self._rest_speed)
+        resting &= np.array([i not in held for i in range(n)], dtype=bool)
+        flags, since = x[base : base + n], x[base + n : base + 2 * n]
+        since[resting & (flags < 0.5)] = t
+        flags[:] = resting.astype(float)
+        if self._hand is not None and self._robot:
+            hand = self._point(poses, self._hand)
+            chain = np.array([self._point(poses, d) for d in self._robot])
+            x[_MIN_SEPARATION] = min(x[_MIN_SEPARATION], point_polyline_distance(hand, chain))
+            r2 = self._conflict_radius**2
+            near_hand = np.sum((positions - hand) ** 2, axis=1) < r2
+            near_tool = np.sum((positions - chain[-1]) ** 2, axis=1) < r2
+            both = bool(np.any(near_hand & near_tool))
+            if both and x[_CONFLICT_ON] < 0.5:
+                x[_CONFLICTS] += 1
+            x[_CONFLICT_ON] = 1.0 if both else 0.0
+        idle = all(
+            s[task.STATUS_DONE] > 0.5 and int(s[task.STATUS_PHASE]) == task.IDLE for s in statuses
+        )
+        if x[_FINISHED] < 0.5 and idle and n > 0 and bool(np.all(resting)):
+            x[_FINISHED] = 1.0
+            ends = [s[task.STATUS_PHASE_START] for s in statuses] + list(since)
+            x[_FINISH_TIME] = max(ends)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _record_phase(self, x, k: int, status) -> None:
+        base = _HEADER + k * self._agent_size
+        phase, cube = int(round(status[task.STATUS_PHASE])), int(round(status[task.STATUS_CUBE]))
+        start = float(status[task.STATUS_PHASE_START])
+        current, current_start = int(x[base]), x[base + 2]
+        if current == phase and current_start == start:
+            return
+        if current >= 0:
+            count = int(x[base + 3])
+            if count < self._capacity:
+                row = base + _AGENT_HEADER + 4 * count
+                x[row : row + 4] = [current, current_start, start, x[base + 1]]
+                x[base + 3] = count + 1
+        x[base : base + 3] = [phase, cube, start]
+        if phase != task.IDLE and (x[_FIRST_MOTION] < 0 or start < x[_FIRST_MOTION]):
+            x[_FIRST_MOTION] = start
+
+    # ------------------------------------------------------------------------------- read
+    def read(self, context) -> TaskLog:
+        """The log in ``context``; open intervals end at the finish (or at the context's time)."""
+        x = self._x(context)
+        finished = x[_FINISHED] > 0.5
+        end = x[_FINISH_TIME] if finished else context.get_time()
+        phases = {}
+        for k, agent in enumerate(AGENTS):
+            base = _HEADER + k * self._agent_size
+            count = int(x[base + 3])
+            rows = x[base + _AGENT_HEADER : base + _AGENT_HEADER + 4 * count].reshape(count, 4)
+            records = [[int(p), float(s), float(e), int(c)] for p, s, e, c in rows]
+            if x[base] >= 0:
+                records.append(
+                    [
+                        int(x[base]),
+                        float(x[base + 2]),
+                        float(max(end, x[base + 2])),
+                        int(x[base + 1]),
+                    ]
+                )
+            phases[agent] = [
+                [task.PHASE_NAMES[p], s, e, c] for p, s, e, c in records if e > s + 1e-12
+            ]
+        first = x[_FIRST_MOTION] if x[_FIRST_MOTION] >= 0 else None
+        n, base = self._n, self._cube_base
+        return TaskLog(
+            finished=bool(finished),
+            T=float(x[_FINISH_TIME] - first) if finished and first is not None else None,
+            first_motion=None if first is None else float(first),
+            finish_time=float(x[_FINISH_TIME]) if finished else None,
+            cubes_in_box=int(np.sum(x[base : base + n] > 0.5)),
+            phases=phases,
+            min_separation=(
+                float(x[_MIN_SEPARATION])
+                if self._hand is not None and x[_MIN_SEPARATION] < _NO_SEPARATION
+                else None
+            ),
+            conflicts=int(x[_CONFLICTS]),
+        )
