@@ -49,6 +49,10 @@ def _simulate(args) -> int:
         f"{summary['method']}: simulated {result.sim_time:.2f} s in {result.wall_time:.2f} s "
         f"(real-time factor {result.real_time_factor:.2f})"
     )
+    if result.success:
+        print(f"task done: {summary['cubes_in_box']} cubes in the box, T = {summary['T']:.2f} s")
+    else:
+        print(summary["failure"])
     if args.html:
         print(f"replay: {args.html}")
     if args.out:
@@ -60,6 +64,39 @@ def _simulate(args) -> int:
         input("Meshcat is still serving; press Enter to quit. ")
     elif args.meshcat:
         time.sleep(1.0)
+    return 0
+
+
+def _dataset(args) -> int:
+    from tqdm import tqdm
+
+    from diagrams.dataset import VALID_DISTANCE, generate_dataset
+
+    if args.n < 1 or args.workers < 1 or args.chunk_size < 1:
+        raise ScenarioError("--n, --workers and --chunk-size must be at least 1")
+    from diagrams.scenario import SCENARIOS_DIR
+
+    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    bar = tqdm(total=args.n, unit="reach", disable=args.quiet or None)
+
+    def progress(done, total):
+        bar.n = done
+        bar.refresh()
+
+    try:
+        summary = generate_dataset(
+            scenario, args.n, args.out, args.workers, args.seed, args.chunk_size, progress
+        )
+    except ValueError as e:
+        raise ScenarioError(f"--out {args.out}: {e}") from None
+    finally:
+        bar.close()
+    print(
+        f"reaches: {summary.valid} of {summary.requested} valid "
+        f"({100 * summary.valid_fraction:.1f} %); {summary.excluded} excluded (ending more than "
+        f"{VALID_DISTANCE * 100:.0f} cm from the target); {summary.resumed_chunks} chunks resumed, "
+        f"{summary.computed_chunks} computed in {summary.wall_time:.1f} s; wrote {summary.out}"
+    )
     return 0
 
 
@@ -81,6 +118,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=_simulate)
+    ds = sub.add_parser("dataset", help="generate the generator's reach dataset (resumable)")
+    ds.add_argument("--n", type=int, default=10_000, help="reaches to generate")
+    ds.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    ds.add_argument("--out", default="data/reaches.npz", help="output .npz (chunks beside it)")
+    ds.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
+    ds.add_argument("--seed", type=int, default=0, help="seed of every draw")
+    ds.add_argument("--chunk-size", type=int, default=200, help="reaches per saved chunk")
+    ds.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a field"
+    )
+    ds.add_argument("--quiet", action="store_true", help="no progress bar")
+    ds.set_defaults(func=_dataset)
     return parser
 
 

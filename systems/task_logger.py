@@ -243,14 +243,17 @@ class TaskLogger(LeafSystem):
                         int(x[base + 1]),
                     ]
                 )
+            # Times are sums of periods: round off their last bits (to 1 ns) for the record.
             phases[agent] = [
-                [task.PHASE_NAMES[p], s, e, c] for p, s, e, c in records if e > s + 1e-12
+                [task.PHASE_NAMES[p], round(s, 9), round(e, 9), c]
+                for p, s, e, c in records
+                if e > s + 1e-12
             ]
         first = x[_FIRST_MOTION] if x[_FIRST_MOTION] >= 0 else None
         n, base = self._n, self._cube_base
         return TaskLog(
             finished=bool(finished),
-            T=float(x[_FINISH_TIME] - first) if finished and first is not None else None,
+            T=round(float(x[_FINISH_TIME] - first), 9) if finished and first is not None else None,
             first_motion=None if first is None else float(first),
             finish_time=float(x[_FINISH_TIME]) if finished else None,
             cubes_in_box=int(np.sum(x[base : base + n] > 0.5)),

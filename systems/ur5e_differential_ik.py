@@ -238,7 +238,7 @@ def trapezoid_step(
 
     Accelerates towards ``vmax`` at ``amax`` and brakes at ``amax`` so that it stops at the end
     (the braking speed is the exact one for steps of ``dt``); after a drop of ``vmax`` the speed
-    falls at ``amax``.
+    falls at ``amax``. Returns the new progress and the speed over this step (0 once stopped).
     """
     remaining = max(length - s, 0.0)
     brake = amax * dt * (math.sqrt(0.25 + 2.0 * remaining / (amax * dt * dt)) - 0.5)
@@ -246,7 +246,7 @@ def trapezoid_step(
     sdot_new = max(min(max(target, sdot - amax * dt), sdot + amax * dt), 0.0)
     s_new = s + sdot_new * dt
     if s_new >= length - 1e-9:
-        return length, 0.0
+        return length, min(sdot_new, remaining / dt)  # the speed of this last, short step
     return s_new, sdot_new
 
 

@@ -1,0 +1,210 @@
+"""The robot's controller core without a Simulator: the trapezoid, the differential-IK tracking
+(reach, tool down, joint and speed limits), the speed scale and the command protocol."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from diagrams.layout import robot_base_pose
+from diagrams.scenario import load_scenario
+from diagrams.scene_models import BOX_WALL
+from systems import packing_task as task
+from systems.ur5e_differential_ik import (
+    ArmKinematics,
+    MotionLimits,
+    PickPlaceController,
+    nearest_equivalent,
+    segment_duration,
+    tool_yaw,
+    trapezoid_step,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+DT = 0.01
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(REPO / "scenarios/test_small.yaml")
+
+
+@pytest.fixture(scope="module")
+def controller(scenario):
+    box = task.BoxRegion.from_scene(scenario.scene, BOX_WALL)
+    kinematics = ArmKinematics(robot_base_pose(scenario), scenario.robot.home_posture, DT)
+    return PickPlaceController(
+        kinematics, scenario.robot.home_posture, box, 4, scenario.scene.cube_size, MotionLimits()
+    )
+
+
+def _poses(scenario) -> np.ndarray:
+    z = scenario.scene.cube_size / 2
+    return np.array([[x, y, z, yaw] for x, y, yaw in scenario.scene.cubes])
+
+
+class KinematicRun:
+    """Steps the controller with an ideal gripper: a commanded grasp closes when the TCP is
+    within 3 cm of the cube, the held cube follows the TCP, a released one lands in its slot."""
+
+    def __init__(self, controller, poses, scale=1.0):
+        self.c = controller
+        self.poses = poses.copy()
+        self.x = controller.initial_state(controller.home)
+        self.t = 0.0
+        self.attached = -1
+        self.scale = scale
+        self.log = []  # (t, mode, q, v, tcp pose)
+
+    def step(self, command):
+        self.t = round(self.t + DT, 9)
+        self.x = self.c.update(
+            self.x, self.t, command, self.poses.ravel(), self.attached, self.scale
+        )
+        q = self.x[0:6].copy()
+        X = self.c.kin.tcp_pose(q)
+        grasp = self.c.grasp_command(self.x)
+        if grasp >= 0 and self.attached < 0:
+            if np.linalg.norm(X.translation() - self.poses[grasp, :3]) < 0.03:
+                self.attached = grasp
+                self.offset = self.poses[grasp, 3] - tool_yaw(X.rotation())
+        elif grasp < 0 and self.attached >= 0:
+            self.poses[self.attached, 2] = self.c.box.floor_z + self.c.cube_size / 2
+            self.attached = -1
+        if self.attached >= 0:
+            self.poses[self.attached, :3] = X.translation()
+            self.poses[self.attached, 3] = tool_yaw(X.rotation()) + self.offset
+        self.log.append((self.t, self.c.mode(self.x), q, self.x[6:12].copy(), X))
+
+    def run_until(self, command, predicate, limit=10.0):
+        while self.t < limit:
+            self.step(command)
+            if predicate(self):
+                return
+        raise AssertionError(f"not reached by t = {limit}: mode {self.c.mode(self.x)}")
+
+
+def test_trapezoid_keeps_speed_and_acceleration_limits_and_stops_exactly_at_the_end():
+    s, v, speeds = 0.0, 0.0, [0.0]
+    for _ in range(1000):
+        s, v = trapezoid_step(s, v, 0.5, 1.0, 4.0, DT)
+        speeds.append(v)
+        if s == 0.5 and v == 0.0:
+            break
+    assert s == 0.5 and v == 0.0
+    assert max(speeds) <= 1.0 + 1e-12
+    assert np.max(np.abs(np.diff(speeds))) <= 4.0 * DT + 1e-12
+    # It takes the continuous-time duration to within two steps.
+    moving = len(speeds) - 2  # steps with motion, less the start and the final stop
+    assert moving * DT == pytest.approx(segment_duration(0.5, 1.0, 4.0), abs=2 * DT)
+
+
+def test_nearest_equivalent_yaw_is_within_45_degrees_and_a_quarter_turn_apart():
+    for angle, ref in [(0.1, 1.6), (-2.9, 0.2), (3.0, -3.0)]:
+        e = nearest_equivalent(angle, ref)
+        assert abs(e - ref) <= math.pi / 4 + 1e-12
+        assert (e - angle) / (math.pi / 2) == pytest.approx(round((e - angle) / (math.pi / 2)))
+
+
+@pytest.mark.parametrize("cube", [0, 1, 2, 3])
+def test_ik_reaches_the_grasp_pose_within_5mm_tool_down_inside_joint_and_speed_limits(
+    controller, scenario, cube
+):
+    run = KinematicRun(controller, _poses(scenario))
+    run.run_until(np.array([task.PICK, cube]), lambda r: r.c.mode(r.x) == "close")
+    X = run.log[-1][4]
+    target = run.poses[cube]
+    assert np.linalg.norm(X.translation() - target[:3]) < 0.005
+    tilt = math.acos(min(1.0, -X.rotation().matrix()[2, 2]))
+    assert tilt < 0.01  # the tool points down
+    yaw_error = tool_yaw(X.rotation()) - nearest_equivalent(target[3], tool_yaw(X.rotation()))
+    assert abs(yaw_error) < 0.02  # the tool is square to the cube
+    q = np.array([entry[2] for entry in run.log])
+    v = np.array([entry[3] for entry in run.log])
+    kin = controller.kin
+    assert np.all(q >= kin.lower) and np.all(q <= kin.upper)
+    assert np.max(np.abs(v) / kin.velocity_limit) <= 1.0 + 1e-9
+    p = np.array([entry[4].translation() for entry in run.log])
+    tcp_speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / DT
+    assert tcp_speed.max() <= controller.limits.tcp_speed * 1.01
+    assert tcp_speed.max() > 0.5 * controller.limits.tcp_speed  # it really moved fast
+    # Tool down all the way.
+    tilts = [math.acos(min(1.0, -e[4].rotation().matrix()[2, 2])) for e in run.log]
+    assert max(tilts) < 0.02
+
+
+def test_a_full_cycle_places_the_cube_square_in_a_free_slot_and_returns_home(controller, scenario):
+    run = KinematicRun(controller, _poses(scenario))
+    command = np.array([task.PICK_AND_PLACE, 1])
+    run.run_until(command, lambda r: r.c.mode(r.x) == "idle" and r.t > 0.1)
+    placed = run.poses[1]
+    assert controller.box.contains(placed[None, :3])[0]
+    assert np.min(np.linalg.norm(controller.slots[:, :2] - placed[:2], axis=1)) < 0.005
+    assert abs(placed[3] - nearest_equivalent(controller.box.yaw, placed[3])) < 0.02
+    np.testing.assert_allclose(run.x[0:6], controller.home, atol=0.02)
+    np.testing.assert_allclose(run.log[-1][4].translation(), controller.p_home, atol=0.002)
+    # The phases come in the task's order.
+    phases = [task.PHASE_NAMES[p] for p in _phase_sequence(controller, run)]
+    assert phases == ["reach", "grasp", "transport", "release", "retreat", "idle"]
+
+
+def _phase_sequence(controller, run):
+    from systems.ur5e_differential_ik import MODE_NAMES, MODE_PHASE
+
+    seq = []
+    for entry in run.log:
+        phase = MODE_PHASE[MODE_NAMES.index(entry[1])]
+        if not seq or seq[-1] != phase:
+            seq.append(phase)
+    return seq
+
+
+def test_speed_scale_limits_the_tcp_speed_and_zero_stops_the_robot(controller, scenario):
+    half = KinematicRun(controller, _poses(scenario), scale=0.5)
+    half.run_until(np.array([task.PICK, 0]), lambda r: r.c.mode(r.x) == "close")
+    p = np.array([e[4].translation() for e in half.log])
+    assert np.linalg.norm(np.diff(p, axis=0), axis=1).max() / DT <= 0.5 * 1.01
+    stopped = KinematicRun(controller, _poses(scenario))
+    command = np.array([task.PICK, 0])
+    for _ in range(30):
+        stopped.step(command)
+    stopped.scale = 0.0
+    for _ in range(40):  # braking from 1 m/s at 4.5 m/s^2 takes about 0.22 s
+        stopped.step(command)
+    before = stopped.log[-1][4].translation()
+    for _ in range(50):
+        stopped.step(command)
+    assert np.linalg.norm(stopped.log[-1][4].translation() - before) < 1e-6
+    assert stopped.c.mode(stopped.x) == "to_pregrasp"
+
+
+def test_pick_waits_holding_until_pick_and_place_and_a_repeated_command_is_not_restarted(
+    controller, scenario
+):
+    run = KinematicRun(controller, _poses(scenario))
+    run.run_until(np.array([task.PICK, 2]), lambda r: r.c.mode(r.x) == "hold")
+    status = controller.status(run.x, run.attached)
+    assert status[task.STATUS_WAITING] == 1 and status[task.STATUS_HELD] == 2
+    for _ in range(50):  # it keeps holding
+        run.step(np.array([task.PICK, 2]))
+    assert run.c.mode(run.x) == "hold"
+    command = np.array([task.PICK_AND_PLACE, 2])
+    run.run_until(command, lambda r: r.c.mode(r.x) == "idle")
+    assert controller.box.contains(run.poses[2:3, :3])[0]
+    for _ in range(20):  # the same command again starts nothing
+        run.step(command)
+    assert run.c.mode(run.x) == "idle"
+    run.step(np.array([task.NONE, -1]))
+    run.step(command)  # after NONE, the same command is a new one
+    assert run.c.mode(run.x) == "to_pregrasp"
+
+
+def test_abort_before_the_grasp_returns_home_without_the_cube(controller, scenario):
+    run = KinematicRun(controller, _poses(scenario))
+    run.run_until(np.array([task.PICK_AND_PLACE, 3]), lambda r: r.c.mode(r.x) == "descend")
+    start = run.poses[3].copy()
+    run.run_until(np.array([task.ABORT, 3]), lambda r: r.c.mode(r.x) == "idle")
+    assert run.attached == -1
+    np.testing.assert_allclose(run.poses[3], start)
+    np.testing.assert_allclose(run.log[-1][4].translation(), controller.p_home, atol=0.002)
