@@ -1,0 +1,280 @@
+"""The offline reach dataset: generator trajectories over the reach grid, made in parallel.
+
+Each reach is one run of the plain core (:class:`systems.human_arm_generator.HumanArmCore`):
+
+* target: a reach-grid cell drawn uniformly, then a point drawn uniformly inside that cell
+  (so the data cover the region, not only the cell centres), at the grasp height;
+* start: the home hand position plus a uniform offset within :data:`START_HALF_WIDTHS`
+  (where the simulated person's retreats end), the arm put there by Drake IK;
+* nuisance: the minimum-jerk duration, uniform in :data:`DURATION_RANGE` (the simulated
+  person's reaches take 0.6-1.1 s, facts.md; the range covers them with a margin); the gains
+  are the paper's and are not varied;
+* obstacle-free: a documented assumption of the estimator built on these data.
+
+Everything is in the human's **base frame** (the grid's frame), so the data hold for any
+placement of the person. Reaches ending more than :data:`VALID_DISTANCE` from their target are
+counted, reported and left out. Work is split in seeded chunks saved under
+``<out>.chunks/``; an interrupted run keeps its finished chunks and resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import multiprocessing
+import os
+import pathlib
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from diagrams import human_model
+from systems.human_arm_generator import N_SAMPLES, SAMPLE_RATE, GeneratorParams, HumanArmCore
+
+DURATION_RANGE = (0.6, 1.2)  # s, the minimum-jerk reference's duration (nuisance)
+START_HALF_WIDTHS = (0.05, 0.05, 0.03)  # m, start box around the home hand position (base)
+VALID_DISTANCE = 0.03  # m: a reach ending farther than this from its target is excluded
+CHUNK_SIZE = 200
+_RNG_STREAM_DATASET = 4
+_FORMAT = 1
+
+
+@dc.dataclass(frozen=True)
+class DatasetSpec:
+    """What a dataset is made from; chunks are reused only under the same fingerprint.
+
+    Chunk k's draws depend on the seed and k only, so a larger ``n`` reuses every full chunk.
+    """
+
+    n: int
+    seed: int
+    height: float
+    cells: tuple  # the grid's cell centres (base frame), rows (x, y, z)
+    spacing: float
+    chunk_size: int = CHUNK_SIZE
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.n // self.chunk_size)
+
+    def chunk_rows(self, k: int) -> int:
+        return min(self.chunk_size, self.n - k * self.chunk_size)
+
+    def fingerprint(self) -> dict:
+        cells = np.asarray(self.cells)
+        return {
+            "format": _FORMAT,
+            "seed": self.seed,
+            "height": self.height,
+            "spacing": self.spacing,
+            "chunk_size": self.chunk_size,
+            "cells": len(cells),
+            "cells_sum": round(float(cells.sum()), 6),
+            "duration_range": list(DURATION_RANGE),
+            "start_half_widths": list(START_HALF_WIDTHS),
+            "gains": dc.asdict(GeneratorParams()),
+        }
+
+
+def home_hand_position(height: float) -> np.ndarray:
+    """The hand at the home posture, base frame, m."""
+    return human_model.hand_position(human_model.HOME_POSTURE, height)
+
+
+def draw_chunk(spec: DatasetSpec, k: int) -> dict[str, np.ndarray]:
+    """Seeded targets, starts and durations of chunk ``k`` (independent of the other chunks)."""
+    rng = np.random.default_rng([spec.seed, _RNG_STREAM_DATASET, k])
+    m = spec.chunk_rows(k)
+    cells = np.asarray(spec.cells)
+    cell = rng.integers(len(cells), size=m)
+    jitter = rng.uniform(-0.5, 0.5, size=(m, 2)) * spec.spacing
+    targets = cells[cell].copy()
+    targets[:, :2] += jitter
+    half = np.asarray(START_HALF_WIDTHS)
+    starts = home_hand_position(spec.height) + rng.uniform(-half, half, size=(m, 3))
+    durations = rng.uniform(*DURATION_RANGE, size=m)
+    return {"targets": targets, "starts": starts, "duration": durations, "cell_index": cell}
+
+
+_worker_core: HumanArmCore | None = None
+
+
+def _core(height: float) -> HumanArmCore:
+    global _worker_core  # one core (plant and scratch Context) per worker process
+    if _worker_core is None or _worker_core.height != height:
+        _worker_core = HumanArmCore(height)
+    return _worker_core
+
+
+def generate_chunk(spec: DatasetSpec, k: int) -> dict[str, np.ndarray]:
+    """Runs chunk ``k``: its draws plus ``trajectories`` (m, 90, 3) and ``final_error`` (m,)."""
+    core = _core(spec.height)
+    out = draw_chunk(spec, k)
+    m = len(out["targets"])
+    trajectories = np.full((m, N_SAMPLES, 3), np.nan)
+    q_seed = np.asarray(human_model.HOME_POSTURE, dtype=float)
+    for i in range(m):
+        try:
+            q0 = core.start_posture(out["starts"][i], q_seed)
+        except ValueError:
+            continue  # an unreachable start: counted as excluded
+        result = core.reach(out["targets"][i], q0=q0, duration=float(out["duration"][i]))
+        trajectories[i] = result.hand
+    out["trajectories"] = trajectories
+    out["final_error"] = np.linalg.norm(trajectories[:, -1] - out["targets"], axis=1)
+    out["final_error"][np.isnan(out["final_error"])] = np.inf
+    return out
+
+
+def _run_chunk(job) -> tuple[int, dict]:
+    spec, k, path = job
+    data = generate_chunk(spec, k)
+    _save_atomic(path, data)
+    return k, data
+
+
+def _save_atomic(path: pathlib.Path, arrays: dict) -> None:
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def chunk_dir(out: pathlib.Path) -> pathlib.Path:
+    """Where the chunks of ``out`` are kept (``data/reaches.npz`` -> ``data/reaches.chunks``)."""
+    return out.with_name(out.stem + ".chunks")
+
+
+@dc.dataclass
+class DatasetSummary:
+    """What :func:`generate_dataset` did."""
+
+    out: pathlib.Path
+    requested: int
+    valid: int
+    excluded: int
+    resumed_chunks: int  # chunks found on disk from an earlier run
+    computed_chunks: int
+    wall_time: float
+
+    @property
+    def valid_fraction(self) -> float:
+        return self.valid / self.requested if self.requested else 0.0
+
+
+def dataset_spec(scenario, n: int, seed: int = 0, chunk_size: int = CHUNK_SIZE) -> DatasetSpec:
+    """The spec for ``n`` reaches over the scenario's reach grid."""
+    from systems.reach_grid import reach_grid
+
+    grid = reach_grid(scenario)
+    return DatasetSpec(
+        n=int(n),
+        seed=int(seed),
+        height=float(scenario.human.height),
+        cells=tuple(map(tuple, grid.cells_base)),
+        spacing=grid.spacing,
+        chunk_size=int(chunk_size),
+    )
+
+
+def generate_dataset(
+    scenario,
+    n: int,
+    out,
+    workers: int = 2,
+    seed: int = 0,
+    chunk_size: int = CHUNK_SIZE,
+    progress: Callable[[int, int], None] | None = None,
+) -> DatasetSummary:
+    """Generates (or resumes) ``n`` reaches and writes them to ``out`` (an ``.npz``).
+
+    ``progress(done, total)`` is called as reaches finish. Arrays written: ``trajectories``
+    (N, 90, 3), ``targets`` (N, 3), ``starts`` (N, 3), ``duration`` (N,), ``cell_index`` (N,),
+    ``final_error`` (N,), the grid (``grid_cells``, ``grid_spacing``), the placement of the
+    base frame used (``X_W_base``), the ranges and the gains; valid reaches only.
+    """
+    from systems.reach_grid import reach_grid
+
+    t0 = time.perf_counter()
+    out = pathlib.Path(out)
+    spec = dataset_spec(scenario, n, seed, chunk_size)
+    folder = chunk_dir(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    manifest = folder / "manifest.json"
+    fingerprint = json.loads(json.dumps(spec.fingerprint()))
+    if manifest.exists():
+        if json.loads(manifest.read_text()) != fingerprint:
+            raise ValueError(
+                f"{folder}: holds chunks of another dataset (other seed, person, grid or chunk "
+                "size); "
+                "remove the folder or choose another --out"
+            )
+    else:
+        manifest.write_text(json.dumps(fingerprint, indent=1) + "\n")
+
+    paths = [folder / f"chunk_{k:05d}.npz" for k in range(spec.n_chunks)]
+    chunks: dict[int, dict] = {}
+    for k, path in enumerate(paths):
+        if path.exists():
+            try:
+                with np.load(path) as data:
+                    chunk = {key: data[key] for key in data.files}
+            except (OSError, ValueError):
+                continue  # a damaged chunk is made again
+            if len(chunk["targets"]) == spec.chunk_rows(k):  # else: the last one, resized
+                chunks[k] = chunk
+    resumed = len(chunks)
+    done = sum(len(c["targets"]) for c in chunks.values())
+    if progress:
+        progress(done, spec.n)
+    jobs = [(spec, k, paths[k]) for k in range(spec.n_chunks) if k not in chunks]
+    if workers <= 1 or len(jobs) <= 1:
+        results = map(_run_chunk, jobs)
+        pool = None
+    else:
+        pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
+        results = pool.imap_unordered(_run_chunk, jobs)
+    try:
+        for k, data in results:
+            chunks[k] = data
+            done += len(data["targets"])
+            if progress:
+                progress(done, spec.n)
+    finally:
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+
+    merged = {
+        key: np.concatenate([chunks[k][key] for k in range(spec.n_chunks)]) for key in chunks[0]
+    }
+    valid = merged["final_error"] <= VALID_DISTANCE
+    grid = reach_grid(scenario)
+    arrays = {key: value[valid] for key, value in merged.items()}
+    arrays.update(
+        frame=np.array("human_base"),
+        height=np.array(spec.height),
+        sample_rate=np.array(SAMPLE_RATE),
+        grid_cells=grid.cells_base,
+        grid_spacing=np.array(grid.spacing),
+        X_W_base=grid.X_W_base.GetAsMatrix4(),
+        duration_range=np.array(DURATION_RANGE),
+        start_centre=home_hand_position(spec.height),
+        start_half_widths=np.array(START_HALF_WIDTHS),
+        valid_distance=np.array(VALID_DISTANCE),
+        gains=np.array([GeneratorParams().kp, GeneratorParams().ki, GeneratorParams().kd]),
+        requested=np.array(spec.n),
+        excluded=np.array(int((~valid).sum())),
+        seed=np.array(spec.seed),
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _save_atomic(out, arrays)
+    return DatasetSummary(
+        out=out,
+        requested=spec.n,
+        valid=int(valid.sum()),
+        excluded=int((~valid).sum()),
+        resumed_chunks=resumed,
+        computed_chunks=len(jobs),
+        wall_time=time.perf_counter() - t0,
+    )
