@@ -252,8 +252,7 @@ def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
     plant = handles.plant
     robot = scenario.robot
     box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
-    cube_poses = builder.AddNamedSystem("cube_poses", CubePoses(handles.cube_bodies))
-    builder.Connect(plant.get_body_poses_output_port(), cube_poses.GetInputPort("body_poses"))
+    cube_port = cube_poses_port(builder, handles)
     limits = MotionLimits(
         tcp_speed=robot.tcp_speed,
         tcp_acceleration=robot.tcp_acceleration,
@@ -282,7 +281,6 @@ def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
             scenario.supervisor.method.max_attempts,
         ),
     )
-    cube_port = cube_poses.GetOutputPort("cube_poses")
     builder.Connect(
         supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
     )
@@ -317,8 +315,7 @@ def add_task_logger(
     logger = builder.AddNamedSystem(
         "task_logger",
         TaskLogger(
-            plant,
-            handles.cube_bodies,
+            len(handles.cube_bodies),
             packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL),
             hand_frame=plant.GetFrameByName(human_model.HAND_FRAME, handles.human),
             robot_frames=[*ur5e_links, plant.GetFrameByName("tcp", handles.gripper)],
@@ -331,7 +328,17 @@ def add_task_logger(
             attachment.get_attached_output_port(agent), logger.GetInputPort(f"{agent}_attached")
         )
     builder.Connect(plant.get_body_poses_output_port(), logger.GetInputPort("body_poses"))
+    builder.Connect(cube_poses_port(builder, handles), logger.GetInputPort("cube_poses"))
     return logger
+
+
+def cube_poses_port(builder: DiagramBuilder, handles: SceneHandles):
+    """The cubes' true ``[x, y, z, yaw]`` output: one ``cube_poses`` system per diagram, added
+    on first use."""
+    if not builder.HasSubsystemNamed("cube_poses"):
+        system = builder.AddNamedSystem("cube_poses", CubePoses(handles.cube_bodies))
+        builder.Connect(handles.plant.get_body_poses_output_port(), system.get_input_port())
+    return builder.GetSubsystemByName("cube_poses").GetOutputPort("cube_poses")
 
 
 def configure_view(meshcat: Meshcat, scenario: Scenario) -> None:

@@ -15,7 +15,6 @@ system's estimate will have too; this adapter supplies the ground truth.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -24,10 +23,12 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
-def pose_row(X: RigidTransform) -> list[float]:
-    """``[x, y, z, yaw]`` of a pose."""
-    R = X.rotation().matrix()
-    return [*X.translation(), math.atan2(R[1, 0], R[0, 0])]
+def pose_rows(poses: Sequence[RigidTransform]) -> np.ndarray:
+    """(N, 4) rows ``[x, y, z, yaw]`` of poses."""
+    if len(poses) == 0:
+        return np.zeros((0, 4))
+    M = np.array([X.GetAsMatrix34() for X in poses])
+    return np.column_stack([M[:, :, 3], np.arctan2(M[:, 1, 0], M[:, 0, 0])])
 
 
 class CubePoses(LeafSystem):
@@ -43,4 +44,4 @@ class CubePoses(LeafSystem):
 
     def _calc(self, context, output):
         poses = self._poses.Eval(context)
-        output.SetFromVector(np.array([pose_row(poses[i]) for i in self._indices]).reshape(-1))
+        output.SetFromVector(pose_rows([poses[i] for i in self._indices]).reshape(-1))

@@ -33,6 +33,7 @@ command it accepted; to repeat the same command, send ``NONE`` for one control p
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 
 import numpy as np
 
@@ -82,9 +83,13 @@ class BoxRegion:
     def contains(self, positions: np.ndarray) -> np.ndarray:
         """Whether each cube centre (N, 3) lies over the inner footprint and below the rim."""
         p = np.atleast_2d(positions)
-        local = self.to_box_frame(p[:, :2])
-        half = np.asarray(self.inner_size) / 2
-        return np.all(np.abs(local) <= half, axis=1) & (p[:, 2] < self.rim_z)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = p[:, 0] - self.center[0], p[:, 1] - self.center[1]
+        return (
+            (np.abs(c * dx + s * dy) <= self.inner_size[0] / 2)
+            & (np.abs(c * dy - s * dx) <= self.inner_size[1] / 2)
+            & (p[:, 2] < self.rim_z)
+        )
 
     def slots_per_side(self, cube_size: float, min_gap: float = 0.3) -> int:
         """How many box-aligned cubes fit along the box's shorter side with gaps of at least

@@ -29,7 +29,8 @@ All records live in one discrete state vector of fixed capacity (``capacity`` in
     - human_status              (6)
     - robot_attached            (1: the cube the attachment holds for the robot, or -1)
     - human_attached            (1)
-    - body_poses
+    - cube_poses                (4 N: per cube [x, y, z, yaw], the true ones)
+    - body_poses                (for the hand and the robot's links)
     output_ports:
     - cubes_in_box              (N: 1 where the cube rests in the box)
     - task_finished             (1)
@@ -82,8 +83,7 @@ class TaskLogger(LeafSystem):
     """Records phases, cubes at rest in the box, the run's end and the separation figures.
 
     Args:
-        plant: the finalized scene plant (for body indices).
-        cube_bodies: the cubes, in the order the agents index them.
+        cube_count: how many cubes ``cube_poses`` holds.
         box: the :class:`~systems.packing_task.BoxRegion`.
         hand_frame: the human's hand frame, or None when there is no human.
         robot_frames: frames whose origins, in order, trace the robot's links out to the tcp.
@@ -95,8 +95,7 @@ class TaskLogger(LeafSystem):
 
     def __init__(
         self,
-        plant,
-        cube_bodies: Sequence,
+        cube_count: int,
         box: task.BoxRegion,
         hand_frame=None,
         robot_frames: Sequence = (),
@@ -106,14 +105,13 @@ class TaskLogger(LeafSystem):
         capacity: int = 400,
     ):
         super().__init__()
-        self._cubes = [int(b.index()) for b in cube_bodies]
         self._box = box
         self._rest_speed = rest_speed
         self._conflict_radius = conflict_radius
         self._capacity = capacity
         self._hand = None if hand_frame is None else self._frame_data(hand_frame)
         self._robot = [self._frame_data(f) for f in robot_frames]
-        n = len(self._cubes)
+        n = cube_count
         self._agent_size = _AGENT_HEADER + 4 * capacity
         self._cube_base = _HEADER + len(AGENTS) * self._agent_size
         self._n = n
@@ -124,6 +122,7 @@ class TaskLogger(LeafSystem):
         self._attached_ports = [
             self.DeclareVectorInputPort(f"{agent}_attached", 1) for agent in AGENTS
         ]
+        self._cube_poses = self.DeclareVectorInputPort("cube_poses", 4 * n)
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
         )
@@ -174,7 +173,7 @@ class TaskLogger(LeafSystem):
             self._record_phase(x, k, status)
         poses = self._poses.Eval(context)
         n, base = self._n, self._cube_base
-        positions = np.array([poses[i].translation() for i in self._cubes]).reshape(n, 3)
+        positions = self._cube_poses.Eval(context).reshape(n, 4)[:, :3]
         last = x[base + 2 * n : base + 5 * n].reshape(n, 3)
         speeds = np.sqrt(np.sum((positions - last) ** 2, axis=1)) / self._period
         speeds[np.isnan(speeds)] = np.inf
