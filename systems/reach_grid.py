@@ -18,8 +18,8 @@ value, and every cell in a mixed square is solved by IK itself. The cache lives 
 ``data/cache/`` of the repository (git-ignored) or ``$HRC_CACHE_DIR``.
 
 Benchmark grids of other spacings and sizes: :meth:`ReachGrid.resampled` (same region, another
-spacing, e.g. about 100,000 cells) and :func:`rectangular_grid` (every cell of a rectangle, e.g.
-the paper's 65 x 140 = 9,100 cells at 1 cm).
+spacing, e.g. about 100,000 cells), :func:`rectangular_grid` (every cell of a rectangle, e.g.
+the paper's 65 x 140 = 9,100 cells at 1 cm) and :func:`grid_with_cells` (either, by count).
 """
 
 from __future__ import annotations
@@ -249,3 +249,15 @@ def rectangular_grid(
     centre = (base.origin + (idx.min(axis=0) + idx.max(axis=0)) / 2) * base.spacing
     origin = np.rint(centre / spacing - (np.array(shape) - 1) / 2).astype(int)
     return dc.replace(base, spacing=float(spacing), origin=origin, mask=np.ones(shape, dtype=bool))
+
+
+def grid_with_cells(scenario, cells: int) -> ReachGrid:
+    """A benchmark grid of about ``cells`` cells over the same reachable region.
+
+    ``9_100`` gives the paper's rectangle (:func:`rectangular_grid`); any other count resamples
+    the 1 cm reach grid at the spacing that yields it (e.g. ``100_000``: about 2.2 mm).
+    """
+    if cells == 9_100:
+        return rectangular_grid(scenario)
+    grid = reach_grid(scenario)
+    return grid.resampled(grid.spacing * float(np.sqrt(len(grid) / cells)))

@@ -46,6 +46,7 @@ def _segment_distances(path: np.ndarray, point: np.ndarray) -> np.ndarray:
     return np.linalg.norm(a + t[:, None] * (b - a) - point, axis=1)
 
 
+@pytest.mark.slow  # 200 reaches: 3-7 s
 def test_98_percent_of_200_seeded_reachable_cells_are_reached_from_home_within_1cm(reaches):
     targets, results = reaches
     final = np.array(
@@ -55,6 +56,7 @@ def test_98_percent_of_200_seeded_reachable_cells_are_reached_from_home_within_1
     assert all(r.hand.shape == (N_SAMPLES, 3) for r in results)
 
 
+@pytest.mark.slow  # 200 reaches: 3-7 s
 def test_no_joint_leaves_its_limits_or_exceeds_its_speed_limit(core, reaches):
     _targets, results = reaches
     for r in results:

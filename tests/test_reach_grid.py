@@ -98,8 +98,9 @@ def test_grid_is_in_the_base_frame_and_follows_the_persons_placement(scenario, g
 def test_benchmark_grids_have_the_papers_9100_and_about_100000_cells(scenario, grid):
     paper = rg.rectangular_grid(scenario)
     assert len(paper) == 9_100 and paper.mask.shape == (65, 140)
-    dense = grid.resampled(grid.spacing * np.sqrt(len(grid) / 100_000))
+    dense = rg.grid_with_cells(scenario, 100_000)
     assert 90_000 <= len(dense) <= 110_000
+    assert len(rg.grid_with_cells(scenario, 9_100)) == 9_100
     # The dense grid covers the same region: its cells fall in cells of the 1 cm grid.
     assert grid.contains(dense.cells_world[::97, :2]).all()
 
