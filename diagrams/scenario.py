@@ -114,8 +114,8 @@ class RobotConfig:
     tcp_speed: float = 1.0
     tcp_acceleration: float = 4.5
     # The soft gripper's closing and opening times, s.
-    grasp_dwell: float = 0.25
-    release_dwell: float = 0.2
+    grasp_dwell: float = 0.2
+    release_dwell: float = 0.15
     # Controller (differential IK) update period, s.
     control_period: float = 0.01
 

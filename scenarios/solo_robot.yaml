@@ -7,8 +7,8 @@ robot:
   # Calibrated so 16 cubes take the paper's 64.5 s (4.03 s per pick-and-place).
   tcp_speed: 1.0
   tcp_acceleration: 4.5
-  grasp_dwell: 0.25
-  release_dwell: 0.2
+  grasp_dwell: 0.2
+  release_dwell: 0.15
 supervisor:
   method: !SoloRobot {}
 simulator_config:

@@ -29,7 +29,10 @@ slot nearest its base first (a slot is free when no cube lies in it, see
 Along a segment the progress follows an online trapezoidal profile: it accelerates at
 ``tcp_acceleration`` up to ``tcp_speed`` times the ``speed_scale`` input and brakes so it stops
 exactly at the end; when the scale drops the TCP slows at ``tcp_acceleration`` (a later safety
-rule drives the scale; 0 stops the robot on its path). A yaw turn of 1 rad counts as
+rule drives the scale; 0 stops the robot on its path). The top speed is also lowered, every
+period, to what the joints can follow within ``joint_speed_margin`` of their speed limits (from
+the arm's Jacobian along the segment), so near the base, where the pan joint limits the TCP,
+the profile slows down smoothly instead of the IK clipping the motion. A yaw turn of 1 rad counts as
 ``yaw_path_length`` m of path, so a short segment with a large turn still takes its time. The tool
 points straight down throughout.
 
@@ -71,6 +74,7 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from diagrams import ur5e_model
@@ -120,6 +124,9 @@ _SEGMENT_MODES = frozenset({M_TO_PREGRASP, M_DESCEND, M_LIFT, M_TO_BOX, M_LOWER,
 _BEFORE_GRASP = frozenset({M_TO_PREGRASP, M_DESCEND, M_CLOSE})
 _CARRYING = frozenset({M_LIFT, M_HOLD, M_TO_BOX, M_LOWER})
 _QUARTER = math.pi / 2
+# The profile plans at this share of tcp_speed; the rest is headroom for the IK to correct its
+# linearisation error each step without the TCP ever exceeding tcp_speed.
+_PLAN_SHARE = 0.98
 
 # Layout of the controller's state vector.
 _Q = slice(0, 6)  # commanded joints at the last update
@@ -152,8 +159,8 @@ class MotionLimits:
 
     tcp_speed: float = 1.0  # top TCP speed along a segment, m/s
     tcp_acceleration: float = 4.5  # TCP acceleration and braking, m/s^2
-    grasp_dwell: float = 0.25  # the soft gripper closing, s
-    release_dwell: float = 0.2  # the soft gripper opening, s
+    grasp_dwell: float = 0.2  # the soft gripper closing, s
+    release_dwell: float = 0.15  # the soft gripper opening, s
     grasp_timeout: float = 1.0  # give the cube up when no grasp closes within this, s
     pre_grasp_height: float = 0.10  # TCP above the cube centre before descending, m
     rim_clearance: float = 0.03  # held cube's bottom above the box rim in transit, m
@@ -162,6 +169,7 @@ class MotionLimits:
     arrive_tolerance: float = 0.002  # commanded TCP this close to a segment's end to finish, m
     arrive_yaw_tolerance: float = 0.02  # and its yaw this close, rad
     settle_timeout: float = 0.5  # leave a segment's end anyway after this long, s
+    joint_speed_margin: float = 0.8  # plan within this share of the joint speed limits
 
 
 def wrap_angle(a: float) -> float:
@@ -216,6 +224,16 @@ class ArmKinematics:
     def tcp_pose(self, q: np.ndarray) -> RigidTransform:
         self.plant.SetPositions(self._context, q)
         return self.tcp.CalcPoseInWorld(self._context)
+
+    def joint_rates(self, q: np.ndarray, twist_W: np.ndarray) -> np.ndarray:
+        """Joint velocities that give the TCP the spatial velocity ``twist_W`` = [w; v]
+        (world frame) at ``q``; large near a singularity."""
+        self.plant.SetPositions(self._context, q)
+        world = self.plant.world_frame()
+        J = self.plant.CalcJacobianSpatialVelocity(
+            self._context, JacobianWrtVariable.kV, self.tcp, np.zeros(3), world, world
+        )
+        return np.linalg.lstsq(J, twist_W, rcond=1e-6)[0]
 
     def step(self, q: np.ndarray, p_target: np.ndarray, yaw_target: float) -> np.ndarray:
         """Joint velocities that take the TCP from its pose at ``q`` to ``p_target`` with the
@@ -491,14 +509,26 @@ class PickPlaceController:
         p_end = np.array([target[0], target[1], self.transit_z])
         self._set_mode(x, t, M_TO_BOX, now, p_end, now[1] + turn)
 
+    def _feasible_speed(self, x, length: float) -> float:
+        """The path speed at which the joints need ``joint_speed_margin`` of their limits here,
+        so the profile slows down smoothly (at ``tcp_acceleration``) where the arm cannot
+        follow, instead of the QP clipping the motion abruptly."""
+        if length <= 1e-12:
+            return math.inf
+        twist = np.zeros(6)
+        twist[2] = (x[_YAW1] - x[_YAW0]) / length
+        twist[3:] = (x[_P1] - x[_P0]) / length
+        rates = np.abs(self.kin.joint_rates(x[_Q], twist))
+        ratio = float(np.max(rates / self.kin.velocity_limit))
+        return self.limits.joint_speed_margin / ratio if ratio > 1e-12 else math.inf
+
     def _motion(self, x, now, scale) -> np.ndarray:
         """Advances the path progress and returns the joint velocities for this period."""
         lim = self.limits
         if int(x[_MODE]) in _SEGMENT_MODES:
             length = self._effective_length(x)
-            s, sdot = trapezoid_step(
-                x[_S], x[_SDOT], length, lim.tcp_speed * scale, lim.tcp_acceleration, self.dt
-            )
+            vmax = min(_PLAN_SHARE * lim.tcp_speed * scale, self._feasible_speed(x, length))
+            s, sdot = trapezoid_step(x[_S], x[_SDOT], length, vmax, lim.tcp_acceleration, self.dt)
             x[_S], x[_SDOT] = s, sdot
             fraction = s / length if length > 1e-12 else 1.0
         else:

@@ -127,8 +127,14 @@ def test_ik_reaches_the_grasp_pose_within_5mm_tool_down_inside_joint_and_speed_l
     assert np.max(np.abs(v) / kin.velocity_limit) <= 1.0 + 1e-9
     p = np.array([entry[4].translation() for entry in run.log])
     tcp_speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / DT
-    assert tcp_speed.max() <= controller.limits.tcp_speed * 1.01
+    assert tcp_speed.max() <= controller.limits.tcp_speed * (1 + 1e-3)
     assert tcp_speed.max() > 0.5 * controller.limits.tcp_speed  # it really moved fast
+    # The TCP's acceleration (second differences of its 10 ms samples) stays near the limit;
+    # without the joint-speed-aware profile the IK's clipping gave spikes of 20-45 m/s^2.
+    tcp_accel = np.linalg.norm(np.diff(np.diff(p, axis=0), axis=0), axis=1) / DT**2
+    assert tcp_accel.max() <= 1.5 * controller.limits.tcp_acceleration
+    # The profile plans within the margin of the joint speed limits, so the QP never clips.
+    assert np.max(np.abs(v) / kin.velocity_limit) <= controller.limits.joint_speed_margin + 0.05
     # Tool down all the way.
     tilts = [math.acos(min(1.0, -e[4].rotation().matrix()[2, 2])) for e in run.log]
     assert max(tilts) < 0.02
