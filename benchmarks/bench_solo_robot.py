@@ -3,11 +3,13 @@ the real-time factor of the whole run.
 
 Usage: python benchmarks/bench_solo_robot.py [--scenario scenarios/solo_robot.yaml] [--repeats 1]
 Figures only; nothing here asserts on time (the machines are shared and noisy). T is simulated
-time and the same on every machine; the real-time factor is wall-clock and is not.
+time and the same on every machine; the real-time factor is wall-clock and is not, so it is also
+given on the process's CPU time, which other jobs on a busy machine disturb much less.
 """
 
 import argparse
 import statistics
+import time
 from pathlib import Path
 
 from diagrams.collaboration import simulate
@@ -26,7 +28,9 @@ def main() -> None:
     scenario = load_scenario(args.scenario, args.set)
     factors = []
     for i in range(args.repeats):
+        cpu = time.process_time()
         result = simulate(scenario)
+        cpu = time.process_time() - cpu
         log = result.log
         factors.append(result.real_time_factor)
         cubes = scenario.scene.cube_count
@@ -40,7 +44,8 @@ def main() -> None:
             print(f"run {i}: {result.summary()['failure']}")
         print(
             f"run {i}: {result.sim_time:.1f} s simulated in {result.wall_time:.2f} s "
-            f"(real-time factor {result.real_time_factor:.2f})"
+            f"(real-time factor {result.real_time_factor:.2f}; on CPU time, build included, "
+            f"{result.sim_time / cpu:.2f})"
         )
     if result.success:
         phases = {}
