@@ -150,3 +150,15 @@ def test_solo_robot_on_the_default_scene_takes_the_papers_time_within_10_percent
     result = simulate(load_scenario(REPO / "scenarios/solo_robot.yaml"))
     assert result.success and result.log.cubes_in_box == 16
     assert abs(result.log.T - 64.5) < 0.1 * 64.5
+
+
+def test_next_cube_is_the_nearest_outside_the_box_with_attempts_left():
+    from systems.solo_robot_supervisor import next_cube
+
+    poses = np.array([[0.0, 0.0, 0.02, 0.0], [0.2, 0.0, 0.02, 0.0], [0.1, 0.0, 0.02, 0.0]])
+    base = np.array([0.3, 0.0])
+    attempts = np.zeros(3)
+    assert next_cube(poses, np.array([False, False, False]), attempts, base, 3) == 1
+    assert next_cube(poses, np.array([False, True, False]), attempts, base, 3) == 2
+    assert next_cube(poses, np.array([False, True, False]), np.array([0, 0, 3]), base, 3) == 0
+    assert next_cube(poses, np.array([True, True, True]), attempts, base, 3) is None
