@@ -3,9 +3,13 @@ UR5e and its gripper, the table, the box and the cubes, the shared attachment, a
 
 Built as a short list of named steps in a fixed order (Drake's hardware_sim style):
 add plant and scene graph, add the models, finalize, apply the collision policy, connect the
-arms' desired states and the attachment, apply visualisation, build. Both arms are
-position-controlled through the plant's PD (``<drake:controller_gains>`` in their URDFs); under
-the ``Hold`` method they hold their home postures. :func:`simulate` runs a scenario and returns a
+arms' desired states and the attachment (the method's wiring), add the task logger, apply
+visualisation, build. Both arms are position-controlled through the plant's PD
+(``<drake:controller_gains>`` in their URDFs); under the ``Hold`` method they hold their home
+postures; under ``SoloRobot`` the robot's differential-IK controller, driven by a small
+supervisor, packs every cube while the human holds home. Every method's wiring returns the
+agents' status ports, which the task logger reads. :func:`simulate` runs a scenario until the
+logger says the task is done (or to its duration, a timeout) and returns a
 :class:`SimulationResult`; it prints nothing (the CLI reports progress through a callback).
 """
 
