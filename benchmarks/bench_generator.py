@@ -37,7 +37,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(REPO / "scenarios/default.yaml"))
     parser.add_argument("--reaches", type=int, default=200, help="reaches timed one by one")
-    parser.add_argument("--n", type=int, default=10_000, help="reaches of the parallel run")
+    parser.add_argument(
+        "--n", type=int, default=10_000, help="reaches of the parallel run (0: skip)"
+    )
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     scenario = load_scenario(args.scenario)
@@ -61,6 +63,9 @@ def main() -> None:
     ms_diagram = _median_ms(lambda _i: simulate_reach(diagram, logger), range(20))
     print(f"reach Diagram (LeafSystem in a Simulator): median {ms_diagram:.2f} ms")
 
+    print(f"grid: {len(grid)} cells of {grid.spacing * 100:.0f} cm")
+    if args.n < 1:
+        return
     with tempfile.TemporaryDirectory() as tmp:
         t = time.perf_counter()
         summary = generate_dataset(scenario, args.n, Path(tmp) / "r.npz", workers=args.workers)
@@ -70,7 +75,6 @@ def main() -> None:
         f"({wall / 60:.2f} min); valid {100 * summary.valid_fraction:.2f} % "
         f"({summary.excluded} excluded)"
     )
-    print(f"grid: {len(grid)} cells of {grid.spacing * 100:.0f} cm")
 
 
 if __name__ == "__main__":

@@ -195,6 +195,8 @@ def generate_dataset(
     """
     from systems.reach_grid import reach_grid
 
+    if n < 1 or chunk_size < 1:
+        raise ValueError(f"n and chunk_size must be at least 1, got {n} and {chunk_size}")
     t0 = time.perf_counter()
     out = pathlib.Path(out)
     spec = dataset_spec(scenario, n, seed, chunk_size)

@@ -176,6 +176,9 @@ class HumanArmCore:
         self._zero = np.zeros(3)
         self._damping2 = self.params.damping**2 * np.eye(3)
         self._inv_weights = 1.0 / np.asarray(self.params.joint_weights, dtype=float)
+        self._rate = 1.0 / self.params.time_step
+        self._c_e = self.params.kp + self.params.kd * self._rate
+        self._c_prev = self.params.kd * self._rate
         self._lower_dt = self.lower / self.params.time_step
         self._upper_dt = self.upper / self.params.time_step
         self._neg_speed = -self.speed_limits
@@ -216,35 +219,38 @@ class HumanArmCore:
         Returns (q_next, theta_dot, integral_next, e, x), x the hand at q.
         """
         p = self.params
-        dt = p.time_step
         x, J = self.hand_jacobian(q)
         e = x_des - x
         if e_prev is None:
             e_prev = e
-        integral = integral + e * dt
-        x_dot = v_ff + p.kp * e + p.ki * integral + (p.kd / dt) * (e - e_prev)
+        integral = integral + e * p.time_step
+        # v_ff + Kp e + Ki int(e) + Kd (e - e_prev) / dt, with the constants folded.
+        x_dot = v_ff + self._c_e * e + p.ki * integral - self._c_prev * e_prev
         if obstacles is not None and len(obstacles):
             x_dot = x_dot + repulsion(x, obstacles, p.krep, p.influence_distance)
         d = (p.k_null if k_null is None else k_null) * (self.theta_sec - q)
         qdot = self._resolve(J, x_dot, d, self._inv_weights)
-        q_dt = q / dt
+        q_dt = q * self._rate
         lo = np.maximum(self._lower_dt - q_dt, self._neg_speed)
         hi = np.minimum(self._upper_dt - q_dt, self.speed_limits)
-        out = (qdot < lo) | (qdot > hi)
-        if out.any():
-            free = ~out
+        bounded = np.minimum(np.maximum(qdot, lo), hi)
+        held = bounded != qdot
+        if held.any():
             for _ in range(N_JOINTS):
-                qdot = np.minimum(np.maximum(qdot, lo), hi)
-                held = ~free
-                rest = x_dot - J[:, held] @ qdot[held]
-                qdot[free] = self._resolve(J[:, free], rest, d[free], self._inv_weights[free])
-                out = free & ((qdot < lo) | (qdot > hi))
+                q_held = np.where(held, bounded, 0.0)  # held joints sit at their bound
+                qdot = q_held + self._resolve(
+                    J,
+                    x_dot - J @ q_held,
+                    np.where(held, 0.0, d),
+                    np.where(held, 0.0, self._inv_weights),
+                )
+                bounded = np.minimum(np.maximum(qdot, lo), hi)
+                out = bounded != qdot
                 if not out.any():
                     break
-                free &= ~out
-            qdot = np.minimum(np.maximum(qdot, lo), hi)
-        q_next = np.minimum(np.maximum(q + qdot * dt, self.lower), self.upper)
-        return q_next, qdot, integral, e, x
+                held |= out
+        # Within the bounds, q_next stays within the limits (up to rounding).
+        return q + bounded * p.time_step, bounded, integral, e, x
 
     def _resolve(self, J, x_dot, d, inv_weights) -> np.ndarray:
         """theta_dot = d + W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 (x_dot - J d)."""

@@ -95,7 +95,7 @@ def test_reinitialising_reproduces_the_reach():
         generator.GetMyContextFromRoot(simulator.get_context())
     )
     lower, upper = generator.core_limits
-    assert np.all(state[:9] >= lower) and np.all(state[:9] <= upper)
+    assert np.all(state[:9] >= lower - 1e-12) and np.all(state[:9] <= upper + 1e-12)
     assert np.all(np.abs(state[9:]) <= generator.core.speed_limits + 1e-9)
 
 
