@@ -100,6 +100,39 @@ def _dataset(args) -> int:
     return 0
 
 
+def _train_surrogate(args) -> int:
+    import dataclasses
+
+    from tqdm import tqdm
+
+    from diagrams.train_surrogate import TrainConfig, train_surrogate
+
+    if not Path(args.data).exists():
+        raise ScenarioError(f"--data {args.data}: no such dataset (make one with hrc dataset)")
+    config = TrainConfig(seed=args.seed)
+    if args.epochs is not None:
+        if args.epochs < 1:
+            raise ScenarioError("--epochs must be at least 1")
+        config = dataclasses.replace(config, epochs=args.epochs)
+    bar = tqdm(total=config.epochs, unit="epoch", disable=args.quiet or None)
+
+    def progress(epoch, epochs, rmse_cm, lr):
+        bar.n = epoch
+        bar.set_postfix(train_rmse_cm=f"{rmse_cm:.3f}", lr=f"{lr:.1e}", refresh=False)
+        bar.refresh()
+
+    try:
+        card = train_surrogate(args.data, args.out, config, progress)
+    finally:
+        bar.close()
+    print(
+        f"surrogate: test mean {card['mean_error_cm']:.3f} cm, max {card['max_error_cm']:.2f} cm, "
+        f"moving part {card['moving_error_cm']:.3f} cm ({card['split']['test']} test reaches); "
+        f"wrote {Path(args.out)}"
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hrc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -130,6 +163,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ds.add_argument("--quiet", action="store_true", help="no progress bar")
     ds.set_defaults(func=_dataset)
+    tr = sub.add_parser("train-surrogate", help="train the reach surrogate on a dataset")
+    tr.add_argument("--data", default="data/reaches.npz", help="dataset .npz from hrc dataset")
+    tr.add_argument("--out", default="models/surrogate", help="folder for weights and card")
+    tr.add_argument("--epochs", type=int, default=None, help="training epochs")
+    tr.add_argument("--seed", type=int, default=0, help="seed of the split and the training")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+    tr.set_defaults(func=_train_surrogate)
     return parser
 
 

@@ -122,10 +122,26 @@ class RobotConfig:
 
 @dc.dataclass
 class EstimatorConfig:
-    """The intent estimator (filled by later issues)."""
+    """The intent estimator (systems/abc_intent_estimator.py); priors are added later."""
 
     # Rate of hand observations and estimator updates, Hz (the paper's 30 Hz).
     observation_rate_hz: float = 30.0
+    # Surrogate folder (weights + card.json); empty: the shipped models/surrogate/.
+    surrogate: str = ""
+    # Minimum-jerk durations of the grid's rows, s (the nuisance, marginalised).
+    durations: list[float] = dc.field(
+        default_factory=lambda: [0.7, 0.9, 1.1], metadata=_shape(None)
+    )
+    # RMS windowed error of an accepted row, m.
+    tolerance: float = 0.02
+    # Observed points in the windowed MSE.
+    window: int = 10
+    # "uniform" (accept/reject) or "gaussian".
+    kernel: str = "uniform"
+    # Share of rows kept when none is within the tolerance (the fallback).
+    fallback_quantile: float = 0.01
+    # A cell's mass goes to the nearest cube within this distance, m.
+    object_radius: float = 0.05
 
 
 @dc.dataclass

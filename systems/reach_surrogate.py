@@ -1,0 +1,316 @@
+"""The neural surrogate of the human-arm generator: a small torch MLP, and its fast evaluator.
+
+The network is the paper's shape (hidden layers of 32 and 64, output 90 x 3 = 270) with three
+inputs more than the paper's: the hand start (the original authors' stated future work) and the
+minimum-jerk duration, the nuisance the dataset varies (a surrogate cannot learn variation it is
+not told about). Inputs ``[start (3), target (3), duration]`` and the output trajectory are in
+the person's **base frame** (``human_base``, the grid's frame), so one surrogate serves any
+placement of the person; :class:`FoldedSurrogate` maps its output into the world.
+
+Normalisation: inputs are standardised; the output is the trajectory **relative to the start**
+(sample 0 is the start itself), standardised per output value (a floor on the spread keeps the
+early, nearly constant samples finite). Both normalisations are buffers of the module, so a
+``state_dict`` holds everything; the activation and sizes are in the card (``card.json``).
+
+Fast evaluation (:class:`FoldedSurrogate`, float32, inference only): the input normalisation is
+folded into the first layer, the output normalisation and the base-to-world transform into the
+last, and the per-call start into the last layer's bias column; the trajectories come out
+**time-major**, ``(90, 3, rows)``, so a later observation reads one contiguous ``(3, rows)`` slab.
+The shipped model lives in ``models/surrogate/`` (:func:`load_surrogate`).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import json
+import pathlib
+
+import numpy as np
+import torch
+from pydrake.math import RigidTransform
+
+N_SAMPLES = 90  # 3 s at 30 Hz (as systems.human_arm_generator)
+N_OUTPUTS = 3 * N_SAMPLES
+INPUT_NAMES = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "duration")
+HIDDEN = (32, 64)  # the paper's hidden sizes
+ACTIVATIONS = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "silu": torch.nn.SiLU}
+OUTPUT_STD_FLOOR = 1e-3  # m: the smallest output spread used for normalisation
+
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+SURROGATE_DIR = REPO_ROOT / "models" / "surrogate"
+WEIGHTS_FILE = "surrogate.pt"
+CARD_FILE = "card.json"
+
+
+class SurrogateCoverageError(ValueError):
+    """A person, grid or start the shipped surrogate was not trained for."""
+
+
+class ReachSurrogateNet(torch.nn.Module):
+    """MLP ``7 -> 32 -> 64 -> 270`` with input and output normalisation buffers.
+
+    ``forward(inputs)``: ``(B, 7)`` rows ``[start, target, duration]`` (base frame, m, s) to
+    ``(B, 90, 3)`` hand positions (base frame, m).
+    """
+
+    def __init__(self, hidden=HIDDEN, activation: str = "relu"):
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        self.activation = activation
+        sizes = (len(INPUT_NAMES), *hidden, N_OUTPUTS)
+        layers: list[torch.nn.Module] = []
+        for i in range(len(sizes) - 1):
+            layers.append(torch.nn.Linear(sizes[i], sizes[i + 1]))
+            if i < len(sizes) - 2:
+                layers.append(ACTIVATIONS[activation]())
+        self.layers = torch.nn.Sequential(*layers)
+        self.register_buffer("in_mean", torch.zeros(len(INPUT_NAMES)))
+        self.register_buffer("in_std", torch.ones(len(INPUT_NAMES)))
+        self.register_buffer("out_mean", torch.zeros(N_OUTPUTS))
+        self.register_buffer("out_std", torch.ones(N_OUTPUTS))
+
+    def set_normalisation(self, inputs: np.ndarray, trajectories: np.ndarray) -> None:
+        """Sets the buffers from training inputs ``(B, 7)`` and trajectories ``(B, 90, 3)``."""
+        rel = relative_outputs(inputs, trajectories)
+        with torch.no_grad():
+            self.in_mean.copy_(torch.as_tensor(inputs.mean(axis=0)))
+            self.in_std.copy_(torch.as_tensor(np.maximum(inputs.std(axis=0), 1e-6)))
+            self.out_mean.copy_(torch.as_tensor(rel.mean(axis=0)))
+            self.out_std.copy_(torch.as_tensor(np.maximum(rel.std(axis=0), OUTPUT_STD_FLOOR)))
+
+    def normalised(self, inputs: torch.Tensor) -> torch.Tensor:
+        """The network's raw output (normalised, relative to the start), ``(B, 270)``."""
+        return self.layers((inputs - self.in_mean) / self.in_std)
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        rel = self.normalised(inputs) * self.out_std + self.out_mean
+        return rel.view(-1, N_SAMPLES, 3) + inputs[:, None, :3]
+
+
+def relative_outputs(inputs: np.ndarray, trajectories: np.ndarray) -> np.ndarray:
+    """Trajectories ``(B, 90, 3)`` minus their start input, flattened time-major ``(B, 270)``."""
+    return (np.asarray(trajectories) - np.asarray(inputs)[:, None, :3]).reshape(len(inputs), -1)
+
+
+def make_inputs(starts, targets, durations) -> np.ndarray:
+    """Network input rows ``(B, 7)`` from starts ``(B, 3)``, targets ``(B, 3)``, durations."""
+    starts, targets = np.atleast_2d(starts), np.atleast_2d(targets)
+    n = max(len(starts), len(targets))
+    d = np.broadcast_to(np.asarray(durations, dtype=float).reshape(-1, 1), (n, 1))
+    return np.concatenate(
+        [np.broadcast_to(starts, (n, 3)), np.broadcast_to(targets, (n, 3)), d], axis=1
+    ).astype(float)
+
+
+@dc.dataclass(frozen=True)
+class SurrogateCard:
+    """What a trained surrogate is for and how good it is (the JSON card beside the weights)."""
+
+    data: dict  # raw card fields (see diagrams/train_surrogate.py)
+
+    @property
+    def height(self) -> float:
+        return float(self.data["person"]["height"])
+
+    @property
+    def grasp_z(self) -> float:
+        return float(self.data["grid"]["z"])
+
+    @property
+    def spacing(self) -> float:
+        return float(self.data["grid"]["spacing"])
+
+    @property
+    def grid_origin(self) -> np.ndarray:
+        return np.asarray(self.data["grid"]["origin"], dtype=int)
+
+    @property
+    def grid_mask(self) -> np.ndarray:
+        g = self.data["grid"]
+        bits = np.frombuffer(bytes.fromhex(g["mask_packbits_hex"]), dtype=np.uint8)
+        shape = tuple(g["shape"])
+        return np.unpackbits(bits)[: shape[0] * shape[1]].reshape(shape).astype(bool)
+
+    @property
+    def start_centre(self) -> np.ndarray:
+        return np.asarray(self.data["start_region"]["centre"], dtype=float)
+
+    @property
+    def start_half_widths(self) -> np.ndarray:
+        return np.asarray(self.data["start_region"]["half_widths"], dtype=float)
+
+    @property
+    def duration_range(self) -> tuple[float, float]:
+        lo, hi = self.data["nuisance"]["duration_range"]
+        return float(lo), float(hi)
+
+    def check_person(self, height: float) -> None:
+        """Raises :class:`SurrogateCoverageError` for a person of another height (1 mm)."""
+        if abs(float(height) - self.height) > 1e-3:
+            raise SurrogateCoverageError(
+                f"the surrogate was trained for a person of height {self.height:.3f} m, not "
+                f"{float(height):.3f} m: generate a dataset and train one for that person "
+                "(hrc dataset ..., hrc train-surrogate ...)"
+            )
+
+    def uncovered(self, cells_base: np.ndarray) -> np.ndarray:
+        """Which base-frame cells ``(N, 3)`` lie outside the trained grid (or off its height)."""
+        cells = np.atleast_2d(np.asarray(cells_base, dtype=float))
+        ij = np.rint(cells[:, :2] / self.spacing).astype(int) - self.grid_origin
+        mask = self.grid_mask
+        nx, ny = mask.shape
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < nx) & (ij[:, 1] >= 0) & (ij[:, 1] < ny)
+        ok = np.zeros(len(cells), dtype=bool)
+        ok[inside] = mask[ij[inside, 0], ij[inside, 1]]
+        ok &= np.abs(cells[:, 2] - self.grasp_z) <= 1e-3
+        return ~ok
+
+    def check_grid(self, cells_base: np.ndarray, height: float) -> None:
+        """Raises :class:`SurrogateCoverageError` unless every cell is one the data covered."""
+        self.check_person(height)
+        bad = self.uncovered(cells_base)
+        if bad.any():
+            first = np.round(np.atleast_2d(cells_base)[bad][0], 3)
+            raise SurrogateCoverageError(
+                f"{int(bad.sum())} of {len(bad)} grid cells lie outside the grid the surrogate "
+                f"was trained on (first: {first} in the person's base frame; trained: "
+                f"{self.data['grid']['n_cells']} cells at z = {self.grasp_z:.4f} m)"
+            )
+
+    def start_excess(self, start_base) -> float:
+        """How far (m, the largest axis) a base-frame start lies outside the start region."""
+        d = np.abs(np.asarray(start_base, dtype=float) - self.start_centre)
+        return float(np.max(np.maximum(d - self.start_half_widths, 0.0)))
+
+
+class ReachSurrogate:
+    """A trained :class:`ReachSurrogateNet` with its card (the plain, Drake-free model)."""
+
+    def __init__(self, net: ReachSurrogateNet, card: SurrogateCard):
+        self.net = net.eval()
+        self.card = card
+
+    @classmethod
+    def load(cls, folder=None) -> ReachSurrogate:
+        """Loads ``surrogate.pt`` (a ``state_dict``) and ``card.json`` from ``folder``."""
+        folder = pathlib.Path(folder) if folder is not None else SURROGATE_DIR
+        card = SurrogateCard(json.loads((folder / CARD_FILE).read_text()))
+        net = ReachSurrogateNet(
+            tuple(card.data["model"]["hidden"]), card.data["model"]["activation"]
+        )
+        state = torch.load(folder / WEIGHTS_FILE, weights_only=True, map_location="cpu")
+        net.load_state_dict(state)
+        return cls(net, card)
+
+    def trajectories(self, starts, targets, durations) -> np.ndarray:
+        """``(B, 90, 3)`` base-frame hand positions (float64) for base-frame inputs."""
+        x = torch.as_tensor(make_inputs(starts, targets, durations), dtype=torch.float32)
+        with torch.no_grad():
+            return self.net(x).double().numpy()
+
+    def folded(self, X_W_base: RigidTransform | None = None) -> FoldedSurrogate:
+        """The fast evaluator, its output in the world for a person placed at ``X_W_base``."""
+        return FoldedSurrogate(self.net, X_W_base)
+
+
+_DEFAULT: dict[str, ReachSurrogate] = {}
+
+
+def load_surrogate(folder=None) -> ReachSurrogate:
+    """The shipped surrogate (``models/surrogate/``) or the one in ``folder``, loaded once."""
+    key = str(pathlib.Path(folder).resolve()) if folder is not None else "<shipped>"
+    if key not in _DEFAULT:
+        _DEFAULT[key] = ReachSurrogate.load(folder)
+    return _DEFAULT[key]
+
+
+class FoldedSurrogate:
+    """The surrogate as three float32 matrix products writing a time-major world trajectory.
+
+    ``prepare(targets_W, durations)`` computes the start-independent part of the first layer
+    once per set of rows; ``run(prepared, start_W, out)`` is the per-start work: one bias add
+    and activation, one ``(64, 32)`` and one ``(270, 65)`` product (the last column carries the
+    bias, so no separate pass over the output). ``out`` is ``(270, rows)`` float32; viewed as
+    ``(90, 3, rows)`` it holds sample ``k``, axis ``a`` of row ``r`` at ``[k, a, r]``.
+    """
+
+    def __init__(self, net: ReachSurrogateNet, X_W_base: RigidTransform | None = None):
+        X = X_W_base if X_W_base is not None else RigidTransform()
+        self.X_W_base = X
+        R = X.rotation().matrix()
+        self._R_BW = R.T
+        self._p_WB = X.translation().copy()
+        lin = [m for m in net.layers if isinstance(m, torch.nn.Linear)]
+        if len(lin) != 3:
+            raise ValueError("FoldedSurrogate expects three linear layers")
+        self._act = ACTIVATIONS[net.activation]()
+        with torch.no_grad():
+            in_mean, in_std = net.in_mean.double(), net.in_std.double()
+            W1 = lin[0].weight.double() / in_std
+            b1 = lin[0].bias.double() - W1 @ in_mean
+            out_std = net.out_std.double().view(N_SAMPLES, 3)
+            out_mean = net.out_mean.double().view(N_SAMPLES, 3)
+            W3 = lin[2].weight.double().view(N_SAMPLES, 3, -1) * out_std[:, :, None]
+            b3 = lin[2].bias.double().view(N_SAMPLES, 3) * out_std + out_mean
+            Rt = torch.as_tensor(R)
+            W3w = torch.einsum("ab,kbh->kah", Rt, W3).reshape(N_OUTPUTS, -1)
+            b3w = torch.einsum("ab,kb->ka", Rt, b3).reshape(N_OUTPUTS)
+        self._W1_start = W1[:, :3].float().contiguous()
+        self._W1_rest = W1[:, 3:].double()
+        self._b1 = b1
+        self._W2 = lin[1].weight.detach().float().contiguous()
+        self._b2 = lin[1].bias.detach().float().view(-1, 1).contiguous()
+        self._W3 = torch.cat([W3w, b3w[:, None]], dim=1).float().contiguous()  # (270, 65)
+        self._b3_rel = b3w.float().clone()  # the bias before the start is added
+        self.hidden = (W1.shape[0], self._W2.shape[0])
+
+    def to_base(self, points_W) -> np.ndarray:
+        """World points ``(..., 3)`` to the base frame."""
+        return (np.asarray(points_W, dtype=float) - self._p_WB) @ self._R_BW.T
+
+    def prepare(self, targets_W, durations) -> torch.Tensor:
+        """The first layer's start-free part ``(32, rows)`` for world targets and durations."""
+        t_B = self.to_base(np.atleast_2d(targets_W))
+        x = np.concatenate([t_B, np.asarray(durations, dtype=float).reshape(-1, 1)], axis=1)
+        pre = self._W1_rest @ torch.as_tensor(x.T) + self._b1[:, None]
+        return pre.float().contiguous()
+
+    def buffers(self, rows: int) -> dict[str, torch.Tensor]:
+        """Scratch buffers for :meth:`run` over ``rows`` rows (reuse them across calls)."""
+        h2 = torch.empty(self.hidden[1] + 1, rows)
+        h2[-1] = 1.0
+        return {"h1": torch.empty(self.hidden[0], rows), "h2": h2, "W3": self._W3.clone()}
+
+    def run(self, prepared: torch.Tensor, start_W, out: torch.Tensor, scratch=None):
+        """Writes the trajectories from ``start_W`` into ``out`` ``(270, rows)``; returns out."""
+        rows = prepared.shape[1]
+        scratch = scratch if scratch is not None else self.buffers(rows)
+        start_W = np.asarray(start_W, dtype=float)
+        s_B = torch.as_tensor(self.to_base(start_W), dtype=torch.float32)
+        h1, h2 = scratch["h1"], scratch["h2"]
+        torch.add(prepared, (self._W1_start @ s_B)[:, None], out=h1)
+        self._activate(h1)
+        torch.addmm(self._b2, self._W2, h1, out=h2[:-1])
+        self._activate(h2[:-1])
+        bias = self._b3_rel.view(N_SAMPLES, 3) + torch.as_tensor(start_W, dtype=torch.float32)
+        W3 = scratch["W3"]
+        W3[:, -1] = bias.view(-1)
+        torch.mm(W3, h2, out=out)
+        return out
+
+    def _activate(self, h: torch.Tensor) -> None:
+        if isinstance(self._act, torch.nn.ReLU):
+            h.clamp_(min=0.0)
+        elif isinstance(self._act, torch.nn.Tanh):
+            torch.tanh(h, out=h)
+        else:
+            torch.nn.functional.silu(h, inplace=True)
+
+    def trajectories(self, start_W, targets_W, durations) -> np.ndarray:
+        """Convenience: ``(rows, 90, 3)`` world trajectories (a strided view, float32)."""
+        pre = self.prepare(targets_W, durations)
+        out = torch.empty(N_OUTPUTS, pre.shape[1])
+        with torch.no_grad():
+            self.run(pre, start_W, out)
+        return out.numpy().reshape(N_SAMPLES, 3, -1).transpose(2, 0, 1)

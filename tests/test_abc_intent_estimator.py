@@ -1,0 +1,267 @@
+"""Grid ABC, Algorithm 1 and the AbcIntentEstimator LeafSystem."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from systems.abc_intent_estimator import (
+    STATUS_NAMES,
+    AbcIntentEstimator,
+    GridAbc,
+    GridPrior,
+    SurrogateGenerator,
+    abc_reject,
+    windowed_mse,
+)
+from systems.reach_surrogate import SurrogateCoverageError
+
+
+@pytest.fixture(scope="module")
+def abc():
+    return GridAbc()
+
+
+@pytest.fixture(scope="module")
+def start(abc):
+    """The centre of the card's start region, in the world."""
+    return abc.grid.to_world(abc.surrogate.card.start_centre[None])[0]
+
+
+def cached_row(abc, start, cell, duration_index=1):
+    """The surrogate's trajectory (90, 3) for one (duration, cell) row, from ``start``."""
+    cache = abc.make_cache(start)
+    return cache.traj[:, :, duration_index * abc.n_cells + cell].astype(float)
+
+
+def test_default_grid_abc_uses_the_shipped_surrogate_and_its_grid(abc):
+    assert abc.n_cells == abc.surrogate.card.data["grid"]["n_cells"]
+    assert abc.cells.shape == (abc.n_cells, 3)
+    assert abc.n_rows == abc.n_cells * len(abc.durations)
+    table_top_z = abc.cells[0, 2] - 0.0225  # the grid sits at the cube-centre height
+    assert table_top_z == pytest.approx(0.0, abs=1e-9)
+
+
+def test_running_sums_equal_a_direct_windowed_mse(start):
+    abc = GridAbc(window=7)
+    abc.start_reach(start)
+    cache = abc._cache
+    rng = np.random.default_rng(0)
+    observed = cached_row(abc, start, 100) + rng.normal(scale=0.01, size=(90, 3))
+    observed = np.concatenate([observed, observed[-5:]])  # points past the 90th
+    observed[[3, 4, 40]] = np.nan  # dropouts
+    everything = cache.traj.transpose(2, 0, 1).astype(float)
+    for k, point in enumerate(observed):
+        post = abc.observe(point)
+        if k % 9 == 0 or k == len(observed) - 1:
+            direct = windowed_mse(observed[: k + 1], everything, abc.window)
+            rel = np.abs(post.row_mse - direct) / np.maximum(direct, 1e-300)
+            assert rel.max() < 1e-5
+    assert post.skipped == 3
+    assert post.frames == len(observed)
+
+
+def test_observing_a_cells_whole_trajectory_puts_the_map_and_the_mass_on_it(start):
+    abc = GridAbc(tolerance=0.005)  # a fixed absolute RMS tolerance of 5 mm
+    rng = np.random.default_rng(1)
+    for cell in rng.choice(abc.n_cells, size=5, replace=False):
+        observed = cached_row(abc, start, cell)
+        abc.start_reach(start)
+        for point in observed:
+            post = abc.observe(point)
+        near = np.linalg.norm(abc.cells - abc.cells[cell], axis=1) <= 0.02
+        assert post.map_index == cell
+        assert post.weights[near].sum() >= 0.9
+        assert not post.fallback
+
+
+def test_uniform_prior_and_kernel_give_exactly_the_accepted_set(abc, start):
+    abc.start_reach(start)
+    for point in cached_row(abc, start, 2000)[:15]:
+        post = abc.observe(point)
+    accepted_rows = post.row_mse <= abc.tolerance**2
+    assert post.accepted == accepted_rows.sum() > 0
+    per_cell = accepted_rows.reshape(abc.n_durations, abc.n_cells).sum(axis=0)
+    np.testing.assert_allclose(post.weights, per_cell / per_cell.sum(), rtol=1e-12)
+    assert post.weights.sum() == pytest.approx(1.0)
+
+
+def test_a_prior_reweights_the_accepted_set_and_excludes_minus_infinity(abc, start):
+    abc.start_reach(start)
+    for point in cached_row(abc, start, 2000)[:15]:
+        plain = abc.observe(point)
+    accepted = plain.weights > 0
+    log_prior = np.zeros(abc.n_cells)
+    banned = np.flatnonzero(accepted)[:3]
+    log_prior[banned] = -np.inf
+    log_prior[np.flatnonzero(accepted)[3]] = np.log(10.0)
+    post = abc.posterior(abc._sums, abc._window, log_prior)
+    assert np.all(post.weights[banned] == 0.0)
+    assert np.all(post.weights[~accepted] == 0.0)
+    assert post.weights.sum() == pytest.approx(1.0)
+    i, j = np.flatnonzero(accepted)[3:5]
+    ratio = post.weights[i] / post.weights[j]
+    assert ratio == pytest.approx(10.0 * plain.weights[i] / plain.weights[j])
+
+
+def test_nothing_within_the_tolerance_falls_back_to_a_quantile_and_says_so(abc, start):
+    abc.start_reach(start)
+    for point in cached_row(abc, start, 10)[:20] + [0.0, 0.0, 0.5]:  # 50 cm above any reach
+        post = abc.observe(point)
+    assert post.fallback
+    assert post.tolerance > abc.tolerance
+    assert post.accepted >= 1
+    assert np.all(np.isfinite(post.weights)) and post.weights.sum() == pytest.approx(1.0)
+
+
+def test_gaussian_kernel_is_normalised_and_concentrates_on_the_observed_cell(start):
+    abc = GridAbc(kernel="gaussian", tolerance=0.005)
+    cell = 1500
+    abc.start_reach(start)
+    for point in cached_row(abc, start, cell):
+        post = abc.observe(point)
+    assert post.weights.sum() == pytest.approx(1.0)
+    assert post.map_index == cell
+    near = np.linalg.norm(abc.cells - abc.cells[cell], axis=1) <= 0.02
+    assert post.weights[near].sum() >= 0.9
+
+
+def test_a_nan_observation_is_skipped_and_counted(abc, start):
+    abc.start_reach(start)
+    row = cached_row(abc, start, 123)
+    for point in row[:5]:
+        before = abc.observe(point)
+    after = abc.observe([np.nan, 0.0, 0.0])
+    assert after.skipped == 1 and after.frames == before.frames + 1
+    np.testing.assert_array_equal(after.weights, before.weights)
+
+
+def test_object_probabilities_give_each_cell_to_the_nearest_object_within_the_radius(abc, start):
+    abc.start_reach(start)
+    for point in cached_row(abc, start, 3000)[:60]:
+        post = abc.observe(point)
+    objects = np.array([abc.cells[3000], abc.cells[3000] + [0.3, 0.0, 0.0], [9.0, 9.0, 9.0]])
+    probs = post.object_probabilities(objects, radius=0.05)
+    assert probs.per_object[0] > 0.9
+    assert probs.per_object.sum() + probs.none == pytest.approx(1.0)
+    assert probs.normalised().sum() == pytest.approx(1.0)
+    masked = post.object_probabilities(objects, radius=0.05, valid=[False, True, True])
+    assert masked.per_object[0] == 0.0 and masked.none > 0.9
+
+
+def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):
+    abc = GridAbc(tolerance=0.015)
+    cell = 2500
+    observed = cached_row(abc, start, cell)[:18]  # the first 0.6 s of a reach
+    abc.start_reach(start)
+    for point in observed:
+        grid_post = abc.observe(point)
+    prior = GridPrior(abc.grid, durations=abc.durations)
+    generator = SurrogateGenerator(abc.surrogate, start, abc.grid.X_W_base)
+    result = abc_reject(
+        observed, prior, generator, 0.015, n=300, budget=400_000, batch=20_000, rng=0
+    )
+    assert not result.fallback and result.accepted == 300
+    assert np.all(result.mse <= 0.015**2)
+    assert np.linalg.norm(result.mean()[:3] - grid_post.mean) < 0.01
+
+
+def test_abc_reject_with_a_plain_generator_and_its_fallback(abc):
+    """Any callable generates; with nothing within epsilon it keeps the best quantile."""
+    t = np.arange(90) / 30.0
+
+    def straight_line(rows):
+        s = np.clip(t / 0.9, 0, 1)[None, :, None]
+        return np.zeros((len(rows), 1, 3)) + s * rows[:, None, :3]
+
+    prior = GridPrior(abc.grid, duration_range=(0.6, 1.2))
+    observed = straight_line(np.array([[*abc.cells[7], 0.9]]))[0][:20]
+    ok = abc_reject(observed, prior, straight_line, 0.01, n=50, budget=50_000, batch=5000, rng=1)
+    assert ok.accepted == 50 and not ok.fallback
+    assert np.linalg.norm(ok.mean()[:3] - abc.cells[7]) < 0.02
+    none = abc_reject(observed + 1.0, prior, straight_line, 0.01, n=50, budget=4000, rng=1)
+    assert none.fallback and none.n_simulated == 4000 and none.accepted >= 1
+    assert none.tolerance > 0.01
+
+
+def test_a_start_outside_the_card_is_refused(abc, start):
+    with pytest.raises(SurrogateCoverageError, match="start region"):
+        abc.start_reach(start + [0.0, 0.0, 0.2])
+    with pytest.raises(RuntimeError, match="start_reach"):
+        GridAbc().observe(start)
+
+
+# ---------------------------------------------------------------------------- LeafSystem
+
+
+def human_like_reach(start, target, onset=0.5, duration=0.8, frames=75):
+    """Hand samples at 30 Hz: rest, then a minimum-jerk reach to ``target``."""
+    from systems.reach_onset import minimum_jerk_shape
+
+    t = np.arange(frames) / 30.0
+    s = minimum_jerk_shape((t - onset) / duration)[:, None]
+    return start + s * (np.asarray(target) - start)
+
+
+def run_estimator(estimator, context, hand, gate=None):
+    """Feeds 30 Hz hand samples; returns per-frame (status, posterior weights)."""
+    context.SetTime(0.0)
+    simulator = Simulator(estimator, context)
+    simulator.Initialize()
+    out = []
+    for i, p in enumerate(hand):
+        estimator.GetInputPort("hand_position").FixValue(context, p)
+        estimator.GetInputPort("reach_gate").FixValue(context, [1.0 if gate is None else gate[i]])
+        simulator.AdvanceTo(i / 30.0 + 1e-6)
+        status = estimator.GetOutputPort("estimator_status").Eval(context).copy()
+        out.append((status, estimator.GetOutputPort("posterior").Eval(context).copy()))
+    return out
+
+
+@pytest.fixture(scope="module")
+def estimator(abc):
+    return AbcIntentEstimator(abc, max_objects=4)
+
+
+def test_estimator_detects_the_onset_and_finds_the_target_cube(estimator, abc, start):
+    target = abc.cells[2200]
+    hand = human_like_reach(start, target)
+    context = estimator.CreateDefaultContext()
+    objects = np.array([target, target + [0.12, 0.0, 0.0], target + [0.0, -0.12, 0.0], [0, 0, 0]])
+    estimator.GetInputPort("object_positions").FixValue(context, objects.ravel())
+    estimator.GetInputPort("object_mask").FixValue(context, [1.0, 1.0, 1.0, 0.0])
+    log = run_estimator(estimator, context, hand)
+    reaching = np.array([s[STATUS_NAMES.index("reaching")] for s, _ in log])
+    assert reaching[:15].sum() == 0 and reaching[-1] == 1.0
+    onset_time = log[-1][0][STATUS_NAMES.index("onset_time")]
+    assert abs(onset_time - 0.5) <= 1.0 / 30.0
+    np.testing.assert_allclose(log[0][1], 1.0 / abc.n_cells)  # the prior before the onset
+    probs = estimator.GetOutputPort("object_probabilities").Eval(context)
+    assert probs[0] > 0.8 and probs[3] == 0.0
+    assert probs.sum() == pytest.approx(1.0)
+    map_target = estimator.GetOutputPort("map_target").Eval(context)
+    assert np.linalg.norm(map_target - target) < 0.03
+
+
+def test_two_contexts_and_reinitialisation_reproduce_a_run(estimator, abc, start):
+    hand_a = human_like_reach(start, abc.cells[500])
+    hand_b = human_like_reach(start, abc.cells[3500], onset=0.4)
+    ctx_a, ctx_b = estimator.CreateDefaultContext(), estimator.CreateDefaultContext()
+    first = run_estimator(estimator, ctx_a, hand_a)
+    other = run_estimator(estimator, ctx_b, hand_b)
+    again = run_estimator(estimator, ctx_a, hand_a)  # Initialize() again on a used Context
+    for (s1, w1), (s2, w2) in zip(first, again, strict=True):
+        np.testing.assert_array_equal(s1, s2)
+        np.testing.assert_array_equal(w1, w2)
+    assert np.argmax(first[-1][1]) != np.argmax(other[-1][1])
+
+
+def test_a_closed_gate_keeps_the_prior_and_ends_the_reach(estimator, abc, start):
+    hand = human_like_reach(start, abc.cells[2200])
+    context = estimator.CreateDefaultContext()
+    log = run_estimator(estimator, context, hand, gate=np.zeros(len(hand)))
+    assert all(s[0] == 0.0 for s, _ in log)
+    gate = np.ones(len(hand))
+    gate[60:] = 0.0
+    log = run_estimator(estimator, context, hand, gate=gate)
+    assert log[59][0][0] == 1.0 and log[-1][0][0] == 0.0
+    np.testing.assert_allclose(log[-1][1], 1.0 / abc.n_cells)
