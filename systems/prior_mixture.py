@@ -1,0 +1,493 @@
+"""Informative priors over the reach target (the paper's Section III-D) and their LeafSystem.
+
+Every prior is a density over the **table plane at the grasp height** (targets and grid cells
+sit at a cube centre's height, facts.md): ``log_prob(points)`` takes world points ``(N, 3)``
+(or ``(N, 2)``), reads their x and y, and returns the log density in 1/m^2; ``sample(rng, n)``
+returns ``(n, 3)`` world points on that plane. The plain priors:
+
+* :func:`proximity_prior`: a Normal near the person, ``N(mu_human, 0.1 I)`` by default (the
+  paper's; 0.1 I is the covariance, sigma about 0.32 m). ``mu_human`` is the person's base
+  position plus a body-frame offset (default: under the left shoulder, the reaching side).
+* :func:`gaze_prior`: each gaze ray (origin, direction) meets the plane; rays pointing upward
+  or level, and hits off the table, are ignored. The hits of the last 0.3 s give a Normal at
+  their mean with covariance ``gain * cov(hits) + floor``. The floor is the eye tracker's
+  per-fixation accuracy (an angle, default 2.5 degrees, facts.md) projected on the table at the
+  rays' mean length: ``L tan(a)`` across the ray and ``L tan(a) / sin(elevation)`` along it, so
+  a fixation's bias, which the hits' own scatter cannot show, is covered.
+* :func:`object_prior`: a Gaussian mixture with one mode per detected object, weight
+  proportional to the detection confidence ``c``, isotropic sigma ``(size / 2) / sqrt(c)``: a
+  confident detection puts one sigma at the cube's half edge, a doubtful one widens it.
+* :class:`MixturePrior`: a weighted mixture of the above with the scenario's weights; a
+  component without data (no gaze hits, no objects) drops out and the rest renormalise.
+
+:class:`PriorMixture` wraps them as a Drake system whose output is the log-weights over the
+reach grid's cells (the estimator's ``prior_log_weights``).
+
+.. pydrake_system::
+    name: PriorMixture
+    input_ports:
+    - human_pose
+    - gaze_ray (optional: no gaze)
+    - object_positions (optional: no objects)
+    - object_mask (optional: all rows valid)
+    - object_confidence (optional: all 1)
+    output_ports:
+    - prior_log_weights
+    - prior
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+
+LOG_2PI = math.log(2.0 * math.pi)
+DEFAULT_PROXIMITY_COV = 0.1  # m^2: the paper's N(0, 0.1 I)
+DEFAULT_GAZE_WINDOW = 0.3  # s: the paper's window of gaze-table hits
+DEFAULT_GAZE_FLOOR_ANGLE = math.radians(2.5)  # rad: the tracker's per-fixation accuracy
+DEFAULT_GAZE_GAIN = 1.0  # covariance = gain * cov(hits) + floor
+
+
+# ------------------------------------------------------------------------------ densities
+
+
+def _xy(points) -> np.ndarray:
+    p = np.atleast_2d(np.asarray(points, dtype=float))
+    if p.shape[1] not in (2, 3):
+        raise ValueError(f"points must be (N, 2) or (N, 3), got shape {p.shape}")
+    return p[:, :2]
+
+
+class GaussianMixture2D:
+    """A Gaussian mixture on the plane ``z``: weights ``(m,)``, means ``(m, 2)``, covs ``(m, 2, 2)``.
+
+    A single Normal is a mixture of one. Immutable (arrays are read-only copies).
+    """
+
+    def __init__(self, weights, means, covs, z: float):
+        w = np.atleast_1d(np.asarray(weights, dtype=float))
+        mu = np.atleast_2d(np.asarray(means, dtype=float))
+        cov = np.asarray(covs, dtype=float).reshape(len(mu), 2, 2)
+        if len(w) != len(mu) or len(w) == 0:
+            raise ValueError("need as many weights as means, at least one")
+        if np.any(w < 0) or w.sum() <= 0 or not np.all(np.isfinite(w)):
+            raise ValueError(f"weights must be non-negative and finite with a positive sum: {w}")
+        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))):
+            raise ValueError("means and covariances must be finite")
+        chol = np.linalg.cholesky(cov)  # raises for a covariance that is not positive definite
+        self.weights = w / w.sum()
+        self.means, self.covs, self.z = mu, cov, float(z)
+        self._chol = chol
+        self._inv = np.linalg.inv(cov)
+        self._log_norm = (
+            np.log(np.maximum(self.weights, 1e-300))
+            - LOG_2PI
+            - np.log(chol[:, 0, 0] * chol[:, 1, 1])
+        )
+        for a in (self.weights, self.means, self.covs, self._inv, self._log_norm, self._chol):
+            a.setflags(write=False)
+
+    def __len__(self) -> int:
+        return len(self.weights)
+
+    def component_log_probs(self, points) -> np.ndarray:
+        """``(N, m)``: log of weight x density of each component at each point."""
+        d = _xy(points)[:, None, :] - self.means[None]
+        m = np.einsum("nki,kij,nkj->nk", d, self._inv, d)
+        return self._log_norm[None] - 0.5 * m
+
+    def log_prob(self, points) -> np.ndarray:
+        """Log density (1/m^2) at each point's (x, y)."""
+        c = self.component_log_probs(points)
+        top = c.max(axis=1, keepdims=True)
+        return (top + np.log(np.exp(c - top).sum(axis=1, keepdims=True)))[:, 0]
+
+    def sample(self, rng, n: int) -> np.ndarray:
+        """``(n, 3)`` world points on the plane."""
+        rng = np.random.default_rng(rng)
+        k = rng.choice(len(self.weights), size=n, p=self.weights)
+        e = rng.standard_normal((n, 2))
+        xy = self.means[k] + np.einsum("nij,nj->ni", self._chol[k], e)
+        return np.column_stack([xy, np.full(n, self.z)])
+
+    @property
+    def mean(self) -> np.ndarray:
+        """(2,) the mixture's mean (x, y)."""
+        return self.weights @ self.means
+
+
+def normal_prior(mean_xy, cov, z: float) -> GaussianMixture2D:
+    """One Normal on the plane ``z``; ``cov`` a scalar (times I) or a 2 x 2 matrix."""
+    cov = np.asarray(cov, dtype=float)
+    cov = cov * np.eye(2) if cov.ndim == 0 else cov.reshape(2, 2)
+    return GaussianMixture2D([1.0], [np.asarray(mean_xy, dtype=float)[:2]], [cov], z)
+
+
+def proximity_prior(
+    human_pose, z: float, cov: float = DEFAULT_PROXIMITY_COV, offset=(0.0, 0.0)
+) -> GaussianMixture2D:
+    """``N(mu_human, cov I)``: ``human_pose`` (x, y, yaw) of the person's base in the world;
+    ``mu_human`` is the base plus ``offset`` (body frame: x forward, y to the left), m."""
+    x, y, yaw = np.asarray(human_pose, dtype=float).reshape(3)
+    c, s = math.cos(yaw), math.sin(yaw)
+    ox, oy = offset
+    return normal_prior([x + c * ox - s * oy, y + s * ox + c * oy], cov, z)
+
+
+# ------------------------------------------------------------------------------ gaze
+
+
+def gaze_hits(origins, directions, z: float, table_half=None) -> tuple[np.ndarray, np.ndarray]:
+    """Where rays meet the plane ``z``: (hits ``(k, 2)``, the index of each hit's ray).
+
+    Rays that point upward or level, that are not finite, or whose hit lies off the table
+    (``|x| > table_half[0]`` or ``|y| > table_half[1]``; None: no table bound) are ignored.
+    """
+    o = np.atleast_2d(np.asarray(origins, dtype=float)).reshape(-1, 3)
+    d = np.atleast_2d(np.asarray(directions, dtype=float)).reshape(-1, 3)
+    finite = np.all(np.isfinite(o), axis=1) & np.all(np.isfinite(d), axis=1)
+    norm = np.linalg.norm(np.where(finite[:, None], d, 0.0), axis=1)
+    dz = np.where(finite & (norm > 0), d[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
+    down = finite & (dz < -1e-6) & (o[:, 2] > z)
+    idx = np.flatnonzero(down)
+    if len(idx) == 0:
+        return np.zeros((0, 2)), idx
+    s = (z - o[idx, 2]) / d[idx, 2]
+    hits = o[idx, :2] + s[:, None] * d[idx, :2]
+    if table_half is not None:
+        h = np.asarray(table_half, dtype=float)
+        on = np.all(np.abs(hits) <= h + 1e-12, axis=1)
+        hits, idx = hits[on], idx[on]
+    return hits, idx
+
+
+def gaze_prior(
+    origins,
+    directions,
+    z: float,
+    table_half=None,
+    gain: float = DEFAULT_GAZE_GAIN,
+    floor_angle: float = DEFAULT_GAZE_FLOOR_ANGLE,
+) -> GaussianMixture2D | None:
+    """The gaze Normal from the rays of the window (see the module docstring); None: no hit."""
+    hits, idx = gaze_hits(origins, directions, z, table_half)
+    if len(hits) == 0:
+        return None
+    o = np.atleast_2d(np.asarray(origins, dtype=float)).reshape(-1, 3)[idx]
+    mean = hits.mean(axis=0)
+    cov = np.cov(hits.T, bias=True) if len(hits) > 1 else np.zeros((2, 2))
+    # The floor: the angular accuracy projected at the mean ray.
+    eye = o.mean(axis=0)
+    rel = np.array([mean[0] - eye[0], mean[1] - eye[1], z - eye[2]])
+    length = float(np.linalg.norm(rel))
+    horizontal = float(np.hypot(rel[0], rel[1]))
+    sin_el = max(abs(rel[2]) / length, 0.2)  # grazing rays: cap the stretch at 5x
+    across = length * math.tan(floor_angle)
+    along = across / sin_el
+    u = rel[:2] / horizontal if horizontal > 1e-9 else np.array([1.0, 0.0])
+    v = np.array([-u[1], u[0]])
+    floor = along**2 * np.outer(u, u) + across**2 * np.outer(v, v)
+    return normal_prior(mean, gain * cov + floor, z)
+
+
+# ---------------------------------------------------------------------------- objects
+
+
+def object_prior(
+    positions, z: float, sizes=0.045, confidences=None, min_confidence: float = 0.05
+) -> GaussianMixture2D | None:
+    """One mode per object ``(m, 3)`` (or ``(m, 2)``): weight ~ confidence, sigma
+    ``(size / 2) / sqrt(confidence)``; confidences are clipped to ``[min_confidence, 1]``.
+    None when there is no object."""
+    p = np.asarray(positions, dtype=float)
+    if p.size == 0:
+        return None
+    xy = _xy(p)
+    m = len(xy)
+    c = np.ones(m) if confidences is None else np.asarray(confidences, dtype=float).reshape(m)
+    c = np.clip(c, min_confidence, 1.0)
+    size = np.broadcast_to(np.asarray(sizes, dtype=float), (m,))
+    sigma = (size / 2.0) / np.sqrt(c)
+    covs = sigma[:, None, None] ** 2 * np.eye(2)[None]
+    return GaussianMixture2D(c, xy, covs, z)
+
+
+# ---------------------------------------------------------------------------- mixture
+
+
+COMPONENTS = ("proximity", "gaze", "objects")
+
+
+@dc.dataclass(frozen=True)
+class PriorWeights:
+    """Mixture weights of the three priors (renormalised over those with data)."""
+
+    proximity: float = 0.1
+    gaze: float = 0.5
+    objects: float = 0.4
+
+    def as_dict(self) -> dict[str, float]:
+        return {k: float(getattr(self, k)) for k in COMPONENTS}
+
+
+class MixturePrior:
+    """A weighted mixture of priors; components given as None (no data) or with weight 0 drop
+    out and the remaining weights renormalise. ``components``: name -> prior or None."""
+
+    def __init__(self, components: dict, weights: dict[str, float]):
+        used = {
+            k: (float(weights.get(k, 0.0)), p)
+            for k, p in components.items()
+            if p is not None and float(weights.get(k, 0.0)) > 0.0
+        }
+        if any(w < 0 for w, _ in used.values()):
+            raise ValueError(f"mixture weights must be non-negative, got {weights}")
+        total = sum(w for w, _ in used.values())
+        self.names = tuple(used)
+        self.weights = np.array([w / total for w, _ in used.values()]) if used else np.zeros(0)
+        self.components = tuple(p for _, p in used.values())
+        self.z = self.components[0].z if self.components else float("nan")
+
+    @property
+    def empty(self) -> bool:
+        """True when no component has data (log_prob is then flat: 0 everywhere)."""
+        return len(self.components) == 0
+
+    def log_prob(self, points) -> np.ndarray:
+        """Log mixture density (1/m^2); all zeros (flat) when empty."""
+        n = len(_xy(points))
+        if self.empty:
+            return np.zeros(n)
+        c = np.stack(
+            [
+                np.log(w) + p.log_prob(points)
+                for w, p in zip(self.weights, self.components, strict=True)
+            ],
+            axis=1,
+        )
+        top = c.max(axis=1, keepdims=True)
+        return (top + np.log(np.exp(c - top).sum(axis=1, keepdims=True)))[:, 0]
+
+    def sample(self, rng, n: int) -> np.ndarray:
+        """``(n, 3)`` points: a component drawn by weight, then a point from it."""
+        if self.empty:
+            raise ValueError("an empty mixture (no component has data) cannot be sampled")
+        rng = np.random.default_rng(rng)
+        k = rng.choice(len(self.components), size=n, p=self.weights)
+        out = np.empty((n, 3))
+        for i, p in enumerate(self.components):
+            sel = np.flatnonzero(k == i)
+            if len(sel):
+                out[sel] = p.sample(rng, len(sel))
+        return out
+
+
+@dc.dataclass(frozen=True)
+class PriorParams:
+    """Settings of the three priors and their mixture."""
+
+    weights: PriorWeights = dc.field(default_factory=PriorWeights)
+    proximity_cov: float = DEFAULT_PROXIMITY_COV  # m^2 (times I)
+    proximity_offset: tuple[float, float] = (0.0, 0.22)  # m, body frame: the left shoulder
+    gaze_window: float = DEFAULT_GAZE_WINDOW  # s
+    gaze_gain: float = DEFAULT_GAZE_GAIN
+    gaze_floor_angle: float = DEFAULT_GAZE_FLOOR_ANGLE  # rad
+    object_size: float = 0.045  # m, the cubes' edge
+
+
+def make_mixture(
+    params: PriorParams,
+    z: float,
+    human_pose=None,
+    gaze_origins=None,
+    gaze_directions=None,
+    objects=None,
+    confidences=None,
+    table_half=None,
+) -> MixturePrior:
+    """The mixture from raw data (any part None: that component has no data)."""
+    parts = {
+        "proximity": None
+        if human_pose is None
+        else proximity_prior(human_pose, z, params.proximity_cov, params.proximity_offset),
+        "gaze": None
+        if gaze_origins is None
+        else gaze_prior(
+            gaze_origins,
+            gaze_directions,
+            z,
+            table_half,
+            params.gaze_gain,
+            params.gaze_floor_angle,
+        ),
+        "objects": None
+        if objects is None
+        else object_prior(objects, z, params.object_size, confidences),
+    }
+    return MixturePrior(parts, params.weights.as_dict())
+
+
+def grid_log_weights(prior: MixturePrior | GaussianMixture2D | None, cells) -> np.ndarray:
+    """Log-weights over grid cells ``(N, 3)`` (cells are equal squares: the log density).
+
+    None or an empty mixture: zeros (uniform).
+    """
+    cells = np.asarray(cells, dtype=float)
+    if prior is None or (isinstance(prior, MixturePrior) and prior.empty):
+        return np.zeros(len(cells))
+    return prior.log_prob(cells)
+
+
+# ------------------------------------------------------------------------------ LeafSystem
+
+
+class PriorMixture(LeafSystem):
+    """The prior over the reach grid from the person's pose, gaze and the detected objects.
+
+    Ports (world frame): ``human_pose`` (3) the person's base (x, y, yaw) (unconnected: no
+    proximity prior); ``gaze_ray`` (6) origin and direction of the gaze (NaN or unconnected:
+    no ray this frame); ``object_positions`` (3 x max_objects) stacked centres,
+    ``object_mask`` (max_objects) > 0.5 where a row is a detected object, ``object_confidence``
+    (max_objects) in (0, 1] (unconnected: 1).
+
+    Outputs: ``prior_log_weights`` (cells) the mixture's log density at each grid cell (zeros
+    when no component has data); ``prior`` (abstract) the :class:`MixturePrior` itself, which
+    samples and scores.
+
+    State: the gaze rays of the last ``gaze_window`` s, a ring of ``(t, origin, direction)`` rows
+    in discrete state, written every ``period`` s by a periodic update (the ray at that instant);
+    an initialization event clears it. The outputs read the rays younger than the window.
+    """
+
+    def __init__(
+        self,
+        grid,
+        params: PriorParams | None = None,
+        max_objects: int = 16,
+        table_half=None,
+        period: float = 1.0 / 30.0,
+    ):
+        super().__init__()
+        self._params = params or PriorParams()
+        self._cells = np.asarray(grid.cells_world, dtype=float).copy()
+        self._z = float(self._cells[0, 2])
+        self._max = int(max_objects)
+        self._table_half = None if table_half is None else np.asarray(table_half, float).copy()
+        self._period = float(period)
+        self._slots = int(math.ceil(self._params.gaze_window / self._period)) + 1
+
+        self._pose = self.DeclareVectorInputPort("human_pose", 3)
+        self._ray = self.DeclareVectorInputPort("gaze_ray", 6)
+        self._objects = self.DeclareVectorInputPort("object_positions", 3 * self._max)
+        self._mask = self.DeclareVectorInputPort("object_mask", self._max)
+        self._conf = self.DeclareVectorInputPort("object_confidence", self._max)
+
+        self._rays = self.DeclareDiscreteState(self._empty_ring())
+        self.DeclareInitializationDiscreteUpdateEvent(self._reset)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._record)
+
+        tickets = {
+            self.discrete_state_ticket(self._rays),
+            self._pose.ticket(),
+            self._objects.ticket(),
+            self._mask.ticket(),
+            self._conf.ticket(),
+            self.time_ticket(),
+        }
+        self._entry = self.DeclareCacheEntry(
+            "mixture",
+            ValueProducer(
+                allocate=AbstractValue.Make(MixturePrior({}, {})).Clone, calc=self._calc_mixture
+            ),
+            tickets,
+        )
+        mix = {self._entry.ticket()}
+        self.DeclareVectorOutputPort(
+            "prior_log_weights", BasicVector(len(self._cells)), self._out_log_weights, mix
+        )
+        self.DeclareAbstractOutputPort(
+            "prior", lambda: AbstractValue.Make(MixturePrior({}, {})), self._out_prior, mix
+        )
+
+    @property
+    def params(self) -> PriorParams:
+        return self._params
+
+    # ---- state: the ring of the last rays, rows (t, ox, oy, oz, dx, dy, dz); t NaN: empty
+
+    def _empty_ring(self) -> np.ndarray:
+        ring = np.full((self._slots, 7), np.nan)
+        return np.concatenate([[0.0], ring.ravel()])  # [next slot, rows...]
+
+    def _reset(self, context, discrete_state):
+        discrete_state.set_value(self._rays, self._empty_ring())
+
+    def _record(self, context, discrete_state):
+        s = context.get_discrete_state(self._rays).get_value().copy()
+        ray = np.asarray(self._ray.Eval(context)) if self._ray.HasValue(context) else None
+        if ray is None or not np.all(np.isfinite(ray)):
+            return
+        slot = int(s[0])
+        rows = s[1:].reshape(self._slots, 7)
+        rows[slot] = (context.get_time(), *ray)
+        s[0] = (slot + 1) % self._slots
+        s[1:] = rows.ravel()
+        discrete_state.set_value(self._rays, s)
+
+    def recent_rays(self, context) -> np.ndarray:
+        """``(k, 6)`` rays (origin, direction) recorded within the gaze window, oldest first."""
+        s = context.get_discrete_state(self._rays).get_value()
+        rows = s[1:].reshape(self._slots, 7)
+        age = context.get_time() - rows[:, 0]
+        keep = np.isfinite(age) & (age < self._params.gaze_window - 1e-9) & (age >= -1e-9)
+        rows = rows[keep]
+        return rows[np.argsort(rows[:, 0]), 1:]
+
+    # ---- outputs
+
+    def _calc_mixture(self, context, value):
+        pose = np.asarray(self._pose.Eval(context)) if self._pose.HasValue(context) else None
+        if pose is not None and not np.all(np.isfinite(pose)):
+            pose = None
+        rays = self.recent_rays(context)
+        objects, conf = None, None
+        if self._objects.HasValue(context):
+            rows = np.asarray(self._objects.Eval(context)).reshape(self._max, 3)
+            valid = (
+                np.asarray(self._mask.Eval(context)) > 0.5
+                if self._mask.HasValue(context)
+                else np.ones(self._max, bool)
+            )
+            valid &= np.all(np.isfinite(rows), axis=1)
+            c = (
+                np.asarray(self._conf.Eval(context))
+                if self._conf.HasValue(context)
+                else np.ones(self._max)
+            )
+            if valid.any():
+                objects, conf = rows[valid], c[valid]
+        mixture = make_mixture(
+            self._params,
+            self._z,
+            pose,
+            rays[:, :3] if len(rays) else None,
+            rays[:, 3:] if len(rays) else None,
+            objects,
+            conf,
+            self._table_half,
+        )
+        value.set_value(mixture)
+
+    def mixture(self, context) -> MixturePrior:
+        """The :class:`MixturePrior` behind the outputs."""
+        return self._entry.Eval(context)
+
+    def _out_log_weights(self, context, output):
+        output.SetFromVector(grid_log_weights(self.mixture(context), self._cells))
+
+    def _out_prior(self, context, value):
+        value.set_value(self.mixture(context))
