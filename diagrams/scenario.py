@@ -132,10 +132,10 @@ class EstimatorConfig:
     durations: list[float] = dc.field(
         default_factory=lambda: [0.7, 0.9, 1.1], metadata=_shape(None)
     )
-    # RMS windowed error of an accepted row, m.
-    tolerance: float = 0.02
+    # RMS windowed error of an accepted row (the Gaussian kernel's scale), m.
+    tolerance: float = 0.06
     # Observed points in the windowed MSE.
-    window: int = 10
+    window: int = 30
     # "uniform" (accept/reject) or "gaussian".
     kernel: str = "uniform"
     # Share of rows kept when none is within the tolerance (the fallback).

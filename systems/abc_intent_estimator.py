@@ -67,8 +67,9 @@ from systems.reach_surrogate import (
 
 KERNELS = ("uniform", "gaussian")
 DEFAULT_DURATIONS = (0.7, 0.9, 1.1)  # s: the nuisance values of the grid's rows
-DEFAULT_TOLERANCE = 0.02  # m: windowed RMS error of an accepted row
-DEFAULT_WINDOW = 10  # observed points (1/3 s at 30 Hz)
+DEFAULT_TOLERANCE = 0.06  # m: windowed RMS error of an accepted row (the kernel's scale)
+DEFAULT_WINDOW = 30  # observed points (1 s at 30 Hz)
+DEFAULT_KERNEL = "uniform"
 DEFAULT_FALLBACK_QUANTILE = 0.01  # share of rows kept when none is within the tolerance
 DEFAULT_START_MARGIN = 0.02  # m a start may lie outside the card's start region
 DEFAULT_OBJECT_RADIUS = 0.05  # m: a cell's mass goes to the nearest object this close
@@ -332,7 +333,7 @@ class GridAbc:
         durations=DEFAULT_DURATIONS,
         tolerance: float = DEFAULT_TOLERANCE,
         window: int = DEFAULT_WINDOW,
-        kernel: str = "uniform",
+        kernel: str = DEFAULT_KERNEL,
         fallback_quantile: float = DEFAULT_FALLBACK_QUANTILE,
         require_coverage: bool = True,
         start_margin: float = DEFAULT_START_MARGIN,
@@ -515,6 +516,28 @@ class GridAbc:
 _EMPTY = np.zeros(0)
 
 
+def grid_abc_for(scenario) -> GridAbc:
+    """The scenario's GridAbc: its ``estimator`` settings over its reach grid.
+
+    Raises :class:`SurrogateCoverageError` for a person or grid the surrogate's card does not
+    cover (checked before the grid is computed) and ``ValueError`` for bad settings.
+    """
+    from systems.reach_grid import reach_grid
+
+    cfg = scenario.estimator
+    surrogate = load_surrogate(cfg.surrogate or None)
+    surrogate.card.check_person(scenario.human.height)
+    return GridAbc(
+        surrogate,
+        reach_grid(scenario),
+        durations=cfg.durations,
+        tolerance=cfg.tolerance,
+        window=cfg.window,
+        kernel=cfg.kernel,
+        fallback_quantile=cfg.fallback_quantile,
+    )
+
+
 @functools.cache
 def _warm_up() -> None:
     """Compiles the numba kernels once (cached on disk), so no first call pays for it."""
@@ -552,8 +575,9 @@ def windowed_mse(observed, trajectories, window: int) -> np.ndarray:
     idx, pts = aligned_window(observed, window)
     if len(idx) == 0:
         return np.zeros(len(trajectories))
-    d = np.asarray(trajectories)[:, idx, :] - pts[None]
-    return np.einsum("nka,nka->n", d, d) / len(idx)
+    time_major = np.asarray(trajectories).transpose(1, 2, 0)  # (90, 3, n): a view
+    d = time_major[idx] - pts[:, :, None]  # fast when the generator writes time-major
+    return np.einsum("kan,kan->n", d, d) / len(idx)
 
 
 # --------------------------------------------------------------------- Algorithm 1 (reject)

@@ -230,8 +230,8 @@ class FoldedSurrogate:
 
     ``prepare(targets_W, durations)`` computes the start-independent part of the first layer
     once per set of rows; ``run(prepared, start_W, out)`` is the per-start work: one bias add
-    and activation, one ``(64, 32)`` and one ``(270, 65)`` product (the last column carries the
-    bias, so no separate pass over the output). ``out`` is ``(270, rows)`` float32; viewed as
+    and activation, one ``(64, 33)`` and one ``(270, 65)`` product (each last column carries
+    the layer's bias against a constant row of ones, so no separate bias pass). ``out`` is ``(270, rows)`` float32; viewed as
     ``(90, 3, rows)`` it holds sample ``k``, axis ``a`` of row ``r`` at ``[k, a, r]``.
     """
 
@@ -259,11 +259,11 @@ class FoldedSurrogate:
         self._W1_start = W1[:, :3].float().contiguous()
         self._W1_rest = W1[:, 3:].double()
         self._b1 = b1
-        self._W2 = lin[1].weight.detach().float().contiguous()
-        self._b2 = lin[1].bias.detach().float().view(-1, 1).contiguous()
+        W2, b2 = lin[1].weight.detach().float(), lin[1].bias.detach().float()
+        self._W2 = torch.cat([W2, b2[:, None]], dim=1).contiguous()  # (64, 33)
         self._W3 = torch.cat([W3w, b3w[:, None]], dim=1).float().contiguous()  # (270, 65)
         self._b3_rel = b3w.float().clone()  # the bias before the start is added
-        self.hidden = (W1.shape[0], self._W2.shape[0])
+        self.hidden = (W1.shape[0], W2.shape[0])
 
     def to_base(self, points_W) -> np.ndarray:
         """World points ``(..., 3)`` to the base frame."""
@@ -278,9 +278,10 @@ class FoldedSurrogate:
 
     def buffers(self, rows: int) -> dict[str, torch.Tensor]:
         """Scratch buffers for :meth:`run` over ``rows`` rows (reuse them across calls)."""
+        h1 = torch.empty(self.hidden[0] + 1, rows)
         h2 = torch.empty(self.hidden[1] + 1, rows)
-        h2[-1] = 1.0
-        return {"h1": torch.empty(self.hidden[0], rows), "h2": h2, "W3": self._W3.clone()}
+        h1[-1], h2[-1] = 1.0, 1.0  # constant rows: the next layer's bias column
+        return {"h1": h1, "h2": h2, "W3": self._W3.clone()}
 
     def run(self, prepared: torch.Tensor, start_W, out: torch.Tensor, scratch=None):
         """Writes the trajectories from ``start_W`` into ``out`` ``(270, rows)``; returns out."""
@@ -289,9 +290,9 @@ class FoldedSurrogate:
         start_W = np.asarray(start_W, dtype=float)
         s_B = torch.as_tensor(self.to_base(start_W), dtype=torch.float32)
         h1, h2 = scratch["h1"], scratch["h2"]
-        torch.add(prepared, (self._W1_start @ s_B)[:, None], out=h1)
-        self._activate(h1)
-        torch.addmm(self._b2, self._W2, h1, out=h2[:-1])
+        torch.add(prepared, (self._W1_start @ s_B)[:, None], out=h1[:-1])
+        self._activate(h1[:-1])
+        torch.mm(self._W2, h1, out=h2[:-1])
         self._activate(h2[:-1])
         bias = self._b3_rel.view(N_SAMPLES, 3) + torch.as_tensor(start_W, dtype=torch.float32)
         W3 = scratch["W3"]

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from diagrams.scenario import load_scenario
 from systems.abc_intent_estimator import (
     STATUS_NAMES,
     AbcIntentEstimator,
@@ -11,6 +12,7 @@ from systems.abc_intent_estimator import (
     GridPrior,
     SurrogateGenerator,
     abc_reject,
+    grid_abc_for,
     windowed_mse,
 )
 from systems.reach_surrogate import SurrogateCoverageError
@@ -19,6 +21,12 @@ from systems.reach_surrogate import SurrogateCoverageError
 @pytest.fixture(scope="module")
 def abc():
     return GridAbc()
+
+
+@pytest.fixture(scope="module")
+def uniform_abc():
+    """A tighter tolerance and shorter window than the defaults (a sharper posterior)."""
+    return GridAbc(kernel="uniform", tolerance=0.02, window=10)
 
 
 @pytest.fixture(scope="module")
@@ -74,7 +82,8 @@ def test_observing_a_cells_whole_trajectory_puts_the_map_and_the_mass_on_it(star
         assert not post.fallback
 
 
-def test_uniform_prior_and_kernel_give_exactly_the_accepted_set(abc, start):
+def test_uniform_prior_and_kernel_give_exactly_the_accepted_set(uniform_abc, start):
+    abc = uniform_abc
     abc.start_reach(start)
     for point in cached_row(abc, start, 2000)[:15]:
         post = abc.observe(point)
@@ -85,7 +94,8 @@ def test_uniform_prior_and_kernel_give_exactly_the_accepted_set(abc, start):
     assert post.weights.sum() == pytest.approx(1.0)
 
 
-def test_a_prior_reweights_the_accepted_set_and_excludes_minus_infinity(abc, start):
+def test_a_prior_reweights_the_accepted_set_and_excludes_minus_infinity(uniform_abc, start):
+    abc = uniform_abc
     abc.start_reach(start)
     for point in cached_row(abc, start, 2000)[:15]:
         plain = abc.observe(point)
@@ -135,7 +145,10 @@ def test_a_nan_observation_is_skipped_and_counted(abc, start):
     np.testing.assert_array_equal(after.weights, before.weights)
 
 
-def test_object_probabilities_give_each_cell_to_the_nearest_object_within_the_radius(abc, start):
+def test_object_probabilities_give_each_cell_to_the_nearest_object_within_the_radius(
+    uniform_abc, start
+):
+    abc = uniform_abc
     abc.start_reach(start)
     for point in cached_row(abc, start, 3000)[:60]:
         post = abc.observe(point)
@@ -149,7 +162,7 @@ def test_object_probabilities_give_each_cell_to_the_nearest_object_within_the_ra
 
 
 def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):
-    abc = GridAbc(tolerance=0.015)
+    abc = GridAbc(kernel="uniform", tolerance=0.015, window=10)
     cell = 2500
     observed = cached_row(abc, start, cell)[:18]  # the first 0.6 s of a reach
     abc.start_reach(start)
@@ -158,8 +171,9 @@ def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):
     prior = GridPrior(abc.grid, durations=abc.durations)
     generator = SurrogateGenerator(abc.surrogate, start, abc.grid.X_W_base)
     result = abc_reject(
-        observed, prior, generator, 0.015, n=300, budget=400_000, batch=20_000, rng=0
-    )
+        observed, prior, generator, 0.015, n=300, budget=400_000, batch=20_000,
+        window=abc.window, rng=0,
+    )  # fmt: skip
     assert not result.fallback and result.accepted == 300
     assert np.all(result.mse <= 0.015**2)
     assert np.linalg.norm(result.mean()[:3] - grid_post.mean) < 0.01
@@ -190,6 +204,18 @@ def test_a_start_outside_the_card_is_refused(abc, start):
         GridAbc().observe(start)
 
 
+def test_a_scenarios_grid_abc_uses_its_settings_and_refuses_another_person(abc):
+    scenario = load_scenario(None, ["estimator.tolerance=0.03", "estimator.durations=[0.8, 1.0]"])
+    from_scenario = grid_abc_for(scenario)
+    assert from_scenario.tolerance == 0.03 and from_scenario.n_durations == 2
+    assert from_scenario.kernel == "uniform" and from_scenario.window == 30
+    np.testing.assert_allclose(from_scenario.cells, abc.cells)  # the default person's grid
+    with pytest.raises(SurrogateCoverageError, match="height"):
+        grid_abc_for(load_scenario(None, ["human.height=1.80"], validate=False))
+    with pytest.raises(SurrogateCoverageError, match="durations"):
+        grid_abc_for(load_scenario(None, ["estimator.durations=[2.0]"], validate=False))
+
+
 # ---------------------------------------------------------------------------- LeafSystem
 
 
@@ -218,8 +244,8 @@ def run_estimator(estimator, context, hand, gate=None):
 
 
 @pytest.fixture(scope="module")
-def estimator(abc):
-    return AbcIntentEstimator(abc, max_objects=4)
+def estimator(uniform_abc):
+    return AbcIntentEstimator(uniform_abc, max_objects=4)
 
 
 def test_estimator_detects_the_onset_and_finds_the_target_cube(estimator, abc, start):

@@ -1,0 +1,174 @@
+"""Timings of the inference: first inference, later updates, Algorithm 1, physics vs surrogate.
+
+Run: ``.venv/bin/python benchmarks/bench_inference.py`` (prints; asserts nothing on time).
+
+* ``start_reach`` (the paper's "first inference": one surrogate trajectory per row) and
+  ``observe`` (one later update: running sums plus normalised weights, uniform kernel, fixed
+  tolerance (the default 6 cm), no fallback) at 9,100 rows (the paper's 65 x 140 grid at 1 cm, one duration), at
+  the default grid (its cells x the default durations) and at 100,000 rows (a 250 x 400 grid
+  at 2 mm, one duration); medians of 30, torch on 2 threads. The benchmark grids reach beyond
+  the trained region (timing only: ``require_coverage=False``).
+* ``abc_reject`` (Algorithm 1) on 9,100 surrogate simulations, one batch.
+* The physics generator (``HumanArmCore.reach``, IK start excluded): a few hundred reaches,
+  scaled to 9,100, and the ratio to the surrogate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+import torch
+
+from diagrams.scenario import load_scenario
+from systems.abc_intent_estimator import (
+    GridAbc,
+    GridPrior,
+    PhysicsGenerator,
+    SurrogateGenerator,
+    abc_reject,
+)
+from systems.reach_grid import rectangular_grid
+from systems.reach_surrogate import load_surrogate
+
+
+def median_ms(fn, repeats: int = 30, warmup: int = 3) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def numpy_observe(traj, sums, k, p, k_old, p_old, threshold, n_dur, n_cells):
+    """The same update in plain numpy (no numba): sums, accepted set, normalised weights."""
+    d = traj[k] - p[:, None]
+    e = traj[k_old] - p_old[:, None]
+    sums = sums + np.einsum("ar,ar->r", d, d) - np.einsum("ar,ar->r", e, e)
+    accepted = sums <= threshold
+    w = accepted.reshape(n_dur, n_cells).sum(axis=0).astype(float)
+    return sums, w / w.sum()
+
+
+def time_numpy_observe(abc: GridAbc, start, observed, repeats: int) -> float:
+    cache = abc.make_cache(start)
+    sums = np.zeros(abc.n_rows)
+    threshold = abc.tolerance**2 * abc.window
+    times = []
+    for k in range(repeats):
+        t0 = time.perf_counter()
+        sums, _w = numpy_observe(
+            cache.traj, sums, k + 10, observed[k + 10], k, observed[k], threshold,
+            abc.n_durations, abc.n_cells,
+        )  # fmt: skip
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def time_grid(abc: GridAbc, start, observed, repeats: int) -> tuple[float, float]:
+    """(start_reach ms, observe ms): medians of ``repeats``."""
+    start_ms = median_ms(lambda: abc.start_reach(start), repeats)
+    abc.start_reach(start)
+    times = []
+    for point in observed[:repeats]:
+        t0 = time.perf_counter()
+        post = abc.observe(point)
+        times.append(time.perf_counter() - t0)
+        assert not post.fallback and post.weights is not None
+    return start_ms, 1e3 * float(np.median(times))
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--physics", type=int, default=200, help="physics reaches to time")
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(2)
+    scenario = load_scenario(None)
+    surrogate = load_surrogate()
+    default = GridAbc(surrogate)
+    start = default.grid.to_world(surrogate.card.start_centre[None])[0]
+    # an observation: the surrogate's own reach to a cell, 30 frames from the onset
+    observed = default.make_cache(start).traj[:, :, default.n_cells + len(default.cells) // 2]
+    observed = observed.astype(float) + np.random.default_rng(0).normal(0, 0.003, (90, 3))
+    print(
+        f"torch threads {torch.get_num_threads()}, cpus {os.cpu_count()}, torch {torch.__version__}"
+    )
+    print(f"surrogate card: test mean {surrogate.card.data['mean_error_cm']:.3f} cm")
+    cases = [
+        ("9,100 rows (65 x 140 cells, 1 duration)", rectangular_grid(scenario), (0.9,)),
+        (
+            f"default grid ({default.n_cells} cells x {default.n_durations} durations)",
+            default.grid,
+            tuple(default.durations),
+        ),
+        (
+            "100,000 rows (250 x 400 cells at 2 mm, 1 duration)",
+            rectangular_grid(scenario, (250, 400), 0.002),
+            (0.9,),
+        ),
+    ]
+    results = {}
+    for name, grid, durations in cases:
+        abc = GridAbc(surrogate, grid, durations=durations, require_coverage=False)
+        s_ms, o_ms = time_grid(abc, start, observed, args.repeats)
+        np_ms = time_numpy_observe(abc, start, observed, args.repeats)
+        results[name] = (abc.n_rows, s_ms, o_ms)
+        print(
+            f"{name}: {abc.n_rows} rows: start_reach {s_ms:.2f} ms, observe {o_ms * 1e3:.1f} us "
+            f"(the same update in plain numpy: {np_ms * 1e3:.1f} us)"
+        )
+
+    gaussian = GridAbc(
+        surrogate, cases[0][1], durations=(0.9,), kernel="gaussian", require_coverage=False
+    )
+    _s, g_ms = time_grid(gaussian, start, observed, args.repeats)
+    print(f"9,100 rows, Gaussian kernel: observe {g_ms * 1e3:.1f} us")
+
+    # Algorithm 1 on 9,100 surrogate simulations (one batch), prior uniform over the grid
+    prior = GridPrior(default.grid, duration_range=surrogate.card.duration_range)
+    generator = SurrogateGenerator(surrogate, start, default.grid.X_W_base)
+    rng = np.random.default_rng(0)
+    window = observed[:20]
+
+    def reject():
+        return abc_reject(window, prior, generator, 0.02, n=9100, budget=9100, batch=9100, rng=rng)
+
+    reject_ms = median_ms(reject, args.repeats)
+    result = reject()
+    print(
+        f"abc_reject, 9,100 surrogate simulations: {reject_ms:.2f} ms "
+        f"({result.accepted} accepted within 2 cm)"
+    )
+    surrogate_ms = median_ms(lambda: generator(prior.sample(rng, 9100)), args.repeats)
+
+    # the physics generator, a few hundred reaches from the same start, scaled to 9,100
+    physics = PhysicsGenerator(start, default.grid.X_W_base, surrogate.card.height)
+    rows = prior.sample(np.random.default_rng(1), args.physics)
+    t0 = time.perf_counter()
+    physics(rows)
+    per_reach = (time.perf_counter() - t0) / args.physics
+    print(
+        f"physics generator: {1e3 * per_reach:.2f} ms per reach ({args.physics} timed); "
+        f"9,100 reaches {9100 * per_reach:.1f} s (scaled)"
+    )
+    print(
+        f"surrogate, 9,100 trajectories (inputs drawn, prepared and run): {surrogate_ms:.2f} ms; "
+        f"physics / surrogate: {9100 * per_reach / (surrogate_ms / 1e3):,.0f}x "
+        f"(the paper: 1365 s / 0.01 s = 136,500x)"
+    )
+    n9100, s9100, o9100 = results[cases[0][0]]
+    print(
+        f"against the paper at 9,100 rows: first inference {10 / s9100:.1f}x faster (10 ms), "
+        f"later update {1 / o9100:.0f}x faster (1 ms)"
+    )
+    print("(targets: start_reach <= 3 ms, observe <= 0.05 ms; at 100,000 rows observe <= 0.5 ms)")
+
+
+if __name__ == "__main__":
+    main()
