@@ -124,6 +124,11 @@ def main(argv=None) -> None:
             f"(the same update in plain numpy: {np_ms * 1e3:.1f} us)"
         )
 
+    torch.set_num_threads(1)
+    one = GridAbc(surrogate, cases[0][1], durations=(0.9,), require_coverage=False)
+    one_ms = median_ms(lambda: one.start_reach(start), args.repeats)
+    torch.set_num_threads(2)
+    print(f"9,100 rows, torch on 1 thread: start_reach {one_ms:.2f} ms")
     gaussian = GridAbc(
         surrogate, cases[0][1], durations=(0.9,), kernel="gaussian", require_coverage=False
     )

@@ -24,6 +24,16 @@ The inference (the paper's Sections III and IV-E):
   :class:`PhysicsGenerator`), keeps the samples within the tolerance, in vectorised batches,
   until ``n`` are accepted or the budget is spent.
 
+Defaults (``EstimatorConfig``): uniform kernel, RMS tolerance 6 cm, window 30 points (1 s),
+durations 0.7, 0.9 and 1.1 s, fallback quantile 1 %. Chosen on 150 synthetic human-like reaches
+that are not the generator's family (speed peaking early, 3-10 cm lift, +-3 cm bow, 4 mm
+endpoint scatter, 1 mm noise, onset from the detector, 16 cubes, no prior): top-1 cube at
+25/50/75/100 % of the reach 0.09/0.76/0.91/0.99, the best log score mid-reach of the settings
+tried (2-6 cm, windows 5-30, both kernels, 1/3/5 durations); a tight 2 cm tolerance falls back
+on most frames, one duration loses 5-10 points, and the Gaussian kernel spreads mass between
+the cubes. The early posterior is flat by design (the reach has said little yet). The priors
+and the simulated person's own motion (later issues) will move these numbers.
+
 Units: metres, seconds; tolerances are RMS distances (m). Points are world-frame; the
 surrogate's base frame is handled inside.
 

@@ -156,3 +156,23 @@ def test_the_card_refuses_another_person_uncovered_cells_and_far_starts():
         card.check_grid(cells + [0.0, 0.0, 0.1], card.height)
     assert card.start_excess(card.start_centre) == 0.0
     assert card.start_excess(card.start_centre + [0.0, 0.15, 0.0]) == pytest.approx(0.10)
+
+
+def test_the_train_surrogate_command_writes_the_card_and_refuses_a_missing_dataset(
+    tmp_path, capsys
+):
+    from diagrams.cli import main
+
+    data = tmp_path / "reaches.npz"
+    synthetic_dataset(data, n=100)
+    out = tmp_path / "model"
+    assert (
+        main(
+            ["train-surrogate", "--data", str(data), "--out", str(out), "--epochs", "2", "--quiet"]
+        )
+        == 0
+    )
+    assert "test mean" in capsys.readouterr().out
+    assert json.loads((out / "card.json").read_text())["training"]["epochs"] == 2
+    assert main(["train-surrogate", "--data", str(tmp_path / "none.npz"), "--quiet"]) == 2
+    assert "no such dataset" in capsys.readouterr().err
