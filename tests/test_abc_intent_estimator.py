@@ -279,6 +279,19 @@ def test_two_contexts_and_reinitialisation_reproduce_a_run(estimator, abc, start
         np.testing.assert_array_equal(s1, s2)
         np.testing.assert_array_equal(w1, w2)
     assert np.argmax(first[-1][1]) != np.argmax(other[-1][1])
+    # the two Contexts stepped in turn give what each gives alone
+    sims = []
+    for ctx in (ctx_a, ctx_b):
+        ctx.SetTime(0.0)
+        sims.append(Simulator(estimator, ctx))
+        sims[-1].Initialize()
+    for i in range(len(hand_a)):
+        for sim, ctx, hand in ((sims[0], ctx_a, hand_a), (sims[1], ctx_b, hand_b)):
+            estimator.GetInputPort("hand_position").FixValue(ctx, hand[i])
+            estimator.GetInputPort("reach_gate").FixValue(ctx, [1.0])
+            sim.AdvanceTo(i / 30.0 + 1e-6)
+        np.testing.assert_array_equal(estimator.GetOutputPort("posterior").Eval(ctx_a), first[i][1])
+        np.testing.assert_array_equal(estimator.GetOutputPort("posterior").Eval(ctx_b), other[i][1])
 
 
 def test_a_closed_gate_keeps_the_prior_and_ends_the_reach(estimator, abc, start):
