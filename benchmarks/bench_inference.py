@@ -11,6 +11,11 @@ Run: ``.venv/bin/python benchmarks/bench_inference.py`` (prints; asserts nothing
 * ``abc_reject`` (Algorithm 1) on 9,100 surrogate simulations, one batch.
 * The physics generator (``HumanArmCore.reach``, IK start excluded): a few hundred reaches,
   scaled to 9,100, and the ratio to the surrogate.
+
+On a shared 2-core machine, torch's two OpenMP threads spin at their barriers: when another
+process holds a core, the 2-thread first inference jumps from about 2 ms to about 40 ms. Run it
+idle, or with ``OMP_WAIT_POLICY=PASSIVE`` (about 3.6 ms under load); one thread gives about
+3 ms either way (printed too).
 """
 
 from __future__ import annotations
@@ -97,7 +102,9 @@ def main(argv=None) -> None:
     observed = default.make_cache(start).traj[:, :, default.n_cells + len(default.cells) // 2]
     observed = observed.astype(float) + np.random.default_rng(0).normal(0, 0.003, (90, 3))
     print(
-        f"torch threads {torch.get_num_threads()}, cpus {os.cpu_count()}, torch {torch.__version__}"
+        f"torch threads {torch.get_num_threads()}, cpus {os.cpu_count()}, torch {torch.__version__}, "
+        f"OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '(default)')}, "
+        f"load average {os.getloadavg()[0]:.2f}"
     )
     print(f"surrogate card: test mean {surrogate.card.data['mean_error_cm']:.3f} cm")
     cases = [
