@@ -133,6 +133,50 @@ def _train_surrogate(args) -> int:
     return 0
 
 
+def _evaluate_intent(args) -> int:
+    from tqdm import tqdm
+
+    from diagrams import intent_evaluation as ie
+    from diagrams.scenario import SCENARIOS_DIR
+
+    if args.layouts < 1 or args.workers < 1:
+        raise ScenarioError("--layouts and --workers must be at least 1")
+    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    config = ie.EvaluationConfig(layouts=args.layouts, seed_offset=args.seed_offset)
+    bar = tqdm(total=args.layouts, unit="layout", disable=args.quiet or None)
+
+    def progress(done, total):
+        bar.n = done
+        bar.refresh()
+
+    try:
+        result = ie.evaluate_intent(scenario, config, progress, workers=args.workers)
+    finally:
+        bar.close()
+    out = Path(args.out)
+    ie.write_csv(result.rows, out / "accuracy.csv")
+    ie.plot(result, out / "accuracy.png")
+    print(ie.format_table(result))
+    for name, ok, detail in ie.checks(result):
+        print(f"[{'pass' if ok else 'FAIL'}] {name}: {detail}")
+    print(f"wrote {out / 'accuracy.csv'} and {out / 'accuracy.png'}")
+    return 0
+
+
+def _predict(args) -> int:
+    from diagrams.predict import InputError, predict_files
+    from diagrams.scenario import SCENARIOS_DIR
+    from systems.reach_surrogate import SurrogateCoverageError
+
+    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    try:
+        n = predict_files(scenario, args.trajectory, args.objects, args.gaze, args.out)
+    except (InputError, SurrogateCoverageError) as e:
+        raise ScenarioError(str(e)) from None
+    print(f"wrote {n} frames to {args.out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hrc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -170,6 +214,29 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=int, default=0, help="seed of the split and the training")
     tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train_surrogate)
+    ev = sub.add_parser(
+        "evaluate-intent", help="prediction accuracy against the fraction of the reach observed"
+    )
+    ev.add_argument("--layouts", type=int, default=50, help="seeded 16-cube layouts")
+    ev.add_argument("--out", default="results/intent", help="folder for accuracy.csv and .png")
+    ev.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
+    ev.add_argument("--seed-offset", type=int, default=10_000, help="layout i uses seed offset + i")
+    ev.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    ev.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a field"
+    )
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    ev.set_defaults(func=_evaluate_intent)
+    pr = sub.add_parser("predict", help="reach-target probabilities for recorded data")
+    pr.add_argument("--trajectory", required=True, help="reach.csv: t,x,y,z[,reach] at 30 Hz")
+    pr.add_argument("--objects", required=True, help="cubes.csv: name,x,y,z")
+    pr.add_argument("--gaze", help="gaze.csv: t,ox,oy,oz,dx,dy,dz[,reach]")
+    pr.add_argument("--out", default="probs.csv", help="output CSV, one row per frame")
+    pr.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
+    pr.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a field"
+    )
+    pr.set_defaults(func=_predict)
     return parser
 
 

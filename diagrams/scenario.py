@@ -122,7 +122,7 @@ class RobotConfig:
 
 @dc.dataclass
 class EstimatorConfig:
-    """The intent estimator (systems/abc_intent_estimator.py); priors are added later."""
+    """The intent estimator (systems/abc_intent_estimator.py) and its priors."""
 
     # Rate of hand observations and estimator updates, Hz (the paper's 30 Hz).
     observation_rate_hz: float = 30.0
@@ -142,6 +142,17 @@ class EstimatorConfig:
     fallback_quantile: float = 0.01
     # A cell's mass goes to the nearest cube within this distance, m.
     object_radius: float = 0.05
+    # Prior mixture weights [proximity, gaze, objects] (systems/prior_mixture.py); a component
+    # without data drops out and the rest renormalise.
+    prior_weights: list[float] = dc.field(
+        default_factory=lambda: [0.1, 0.5, 0.4], metadata=_shape(3)
+    )
+    # Covariance of the proximity prior N(mu_human, c I), m^2 (the paper's 0.1).
+    proximity_cov: float = 0.1
+    # Gaze-table hits of the last this many seconds make the gaze prior (the paper's 0.3 s).
+    gaze_window: float = 0.3
+    # The eye tracker's per-fixation accuracy, deg: the floor of the gaze prior's spread.
+    gaze_floor_deg: float = 2.5
 
 
 @dc.dataclass
@@ -503,6 +514,19 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
         "estimator.observation_rate_hz",
         "must be positive",
     )
+    est = scenario.estimator
+    _require(
+        errors,
+        all(w >= 0 for w in est.prior_weights) and sum(est.prior_weights) > 0,
+        "estimator.prior_weights",
+        f"must be non-negative with a positive sum, got {est.prior_weights}",
+    )
+    for field, value, lo, hi in [
+        ("estimator.proximity_cov", est.proximity_cov, 1e-4, 10.0),
+        ("estimator.gaze_window", est.gaze_window, 0.0, 5.0),
+        ("estimator.gaze_floor_deg", est.gaze_floor_deg, 0.0, 20.0),
+    ]:
+        _require(errors, lo < value <= hi, field, f"must be in ({lo}, {hi}], got {value}")
     _require(
         errors,
         scenario.visualization.publish_period > 0,

@@ -1,0 +1,253 @@
+"""Reach-target probabilities for recorded data (``hrc predict``).
+
+Inputs are CSV files in the world frame of DESIGN.md (origin at the centre of the table top, z
+up, +x from the person's end towards the robot's, metres and seconds):
+
+* ``reach.csv``: ``t,x,y,z`` hand positions at the estimator's rate (30 Hz; a missing frame is
+  a dropout) and an optional ``reach`` column telling several reaches apart (each reach is
+  estimated on its own). Each reach must start with the hand at rest inside the surrogate
+  card's start region.
+* ``cubes.csv``: ``name,x,y,z`` the candidate objects (cube centres).
+* ``gaze.csv`` (optional): ``t,ox,oy,oz,dx,dy,dz`` gaze rays (and ``reach`` when the trajectory
+  has it).
+
+Rows with an empty or NaN value are allowed and skipped. Output ``probs.csv``: one row per
+observed (valid) frame: ``reach`` (if given), ``t``, then one column per cube (named as in
+``cubes.csv``), summing to 1. The estimator is the scenario's grid ABC (onset detection, cache,
+running sums, exactly as :class:`systems.abc_intent_estimator.AbcIntentEstimator`) with the
+scenario's prior mixture: proximity from the person's placement, gaze from the rays of the last
+``gaze_window`` s, objects from ``cubes.csv`` (confidence 1).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import pathlib
+
+import numpy as np
+
+
+class InputError(ValueError):
+    """A malformed input file; the message names the file, the line and the problem."""
+
+
+def _read_rows(path, required: tuple[str, ...], optional: tuple[str, ...] = ()):
+    """(header -> column index, list of (line number, raw row)) of a CSV with a header."""
+    path = pathlib.Path(path)
+    if not path.exists():
+        raise InputError(f"{path}: no such file")
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    rows = [(i + 1, r) for i, r in enumerate(rows) if r and any(c.strip() for c in r)]
+    if not rows:
+        raise InputError(f"{path}: empty file (expected a header {','.join(required)})")
+    header = [c.strip().lower() for c in rows[0][1]]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise InputError(
+            f"{path}: line {rows[0][0]}: header {','.join(header)} lacks column(s) "
+            f"{', '.join(missing)} (expected {','.join(required + optional)})"
+        )
+    unknown = [c for c in header if c not in required + optional]
+    if unknown:
+        raise InputError(f"{path}: line {rows[0][0]}: unknown column(s) {', '.join(unknown)}")
+    if len(set(header)) != len(header):
+        raise InputError(f"{path}: line {rows[0][0]}: repeated column names")
+    index = {c: header.index(c) for c in header}
+    body = rows[1:]
+    for line, r in body:
+        if len(r) != len(header):
+            raise InputError(f"{path}: line {line}: {len(r)} fields, the header has {len(header)}")
+    return path, index, body
+
+
+def _number(path, line, name, text) -> float:
+    t = text.strip()
+    if t == "" or t.lower() in ("nan", "na", "null"):
+        return math.nan
+    try:
+        return float(t)
+    except ValueError:
+        raise InputError(f"{path}: line {line}: {name} = {text!r} is not a number") from None
+
+
+def read_numeric(path, columns: tuple[str, ...], optional: tuple[str, ...] = ()):
+    """(array (n, len(columns)), optional columns dict -> (n,) or None, line numbers (n,)).
+
+    Rows with a NaN or empty value are dropped; infinities are errors.
+    """
+    path, index, body = _read_rows(path, columns, optional)
+    values, extra, lines = [], {c: [] for c in optional if c in index}, []
+    for line, r in body:
+        row = [_number(path, line, c, r[index[c]]) for c in columns]
+        ext = {c: _number(path, line, c, r[index[c]]) for c in extra}
+        allv = row + list(ext.values())
+        if any(math.isinf(v) for v in allv):
+            raise InputError(f"{path}: line {line}: infinite value")
+        if any(math.isnan(v) for v in allv):
+            continue  # a NaN row: skipped
+        values.append(row)
+        for c in extra:
+            extra[c].append(ext[c])
+        lines.append(line)
+    arr = np.asarray(values, dtype=float).reshape(-1, len(columns))
+    return arr, {c: np.asarray(v) for c, v in extra.items()}, np.asarray(lines, dtype=int)
+
+
+def read_cubes(path) -> tuple[list[str], np.ndarray]:
+    """(names, (m, 3) centres) from ``name,x,y,z``."""
+    path, index, body = _read_rows(path, ("name", "x", "y", "z"))
+    names, xyz = [], []
+    for line, r in body:
+        name = r[index["name"]].strip()
+        if not name:
+            raise InputError(f"{path}: line {line}: empty cube name")
+        p = [_number(path, line, c, r[index[c]]) for c in ("x", "y", "z")]
+        if not all(math.isfinite(v) for v in p):
+            raise InputError(f"{path}: line {line}: cube {name!r} needs finite x, y, z")
+        if name in names or name in ("t", "reach"):
+            raise InputError(f"{path}: line {line}: cube name {name!r} repeated or reserved")
+        names.append(name)
+        xyz.append(p)
+    if not names:
+        raise InputError(f"{path}: no cubes")
+    return names, np.asarray(xyz, dtype=float)
+
+
+def _split_reaches(path, t, reach, lines):
+    """Reach ids in order of first appearance and the row indices of each."""
+    ids = np.zeros(len(t)) if reach is None else reach
+    order = list(dict.fromkeys(ids.tolist()))
+    groups = []
+    for rid in order:
+        idx = np.flatnonzero(ids == rid)
+        if np.any(np.diff(t[idx]) <= 0):
+            bad = idx[1:][np.diff(t[idx]) <= 0][0]
+            raise InputError(
+                f"{path}: line {lines[bad]}: t must increase within a reach "
+                f"(reach {rid:g}, t = {t[bad]:g})"
+            )
+        groups.append((rid, idx))
+    return groups
+
+
+def predict(scenario, trajectory, cubes_xyz, gaze=None, reach=None, gaze_reach=None,
+            source="reach.csv"):  # fmt: skip
+    """Per-frame cube probabilities ``(n, m)`` for valid trajectory rows ``(n, 4)`` [t,x,y,z].
+
+    ``gaze``: ``(g, 7)`` rows [t, ox, oy, oz, dx, dy, dz]; ``reach``/``gaze_reach``: ids.
+    """
+    from diagrams.intent_evaluation import cube_probabilities, prior_params
+    from systems.abc_intent_estimator import GridAbc
+    from systems.prior_mixture import grid_log_weights, make_mixture
+    from systems.reach_grid import reach_grid
+    from systems.reach_onset import OnsetParams, ReachOnsetDetector
+    from systems.reach_surrogate import SurrogateCoverageError, load_surrogate
+
+    est = scenario.estimator
+    rate = float(est.observation_rate_hz)
+    surrogate = load_surrogate(est.surrogate or None)
+    surrogate.card.check_person(scenario.human.height)
+    abc = GridAbc(
+        surrogate,
+        reach_grid(scenario),
+        durations=est.durations,
+        tolerance=est.tolerance,
+        window=est.window,
+        kernel=est.kernel,
+        fallback_quantile=est.fallback_quantile,
+    )
+    params = prior_params(scenario)
+    h = scenario.human
+    pose = np.array([h.base_xy[0], h.base_xy[1], h.base_yaw])
+    table_half = np.asarray(scenario.scene.table_size, dtype=float) / 2
+    z = float(abc.cells[0, 2])
+    t = trajectory[:, 0]
+    out = np.zeros((len(trajectory), len(cubes_xyz)))
+    lines = np.arange(len(t))
+    for rid, idx in _split_reaches(source, t, reach, lines):
+        times = t[idx]
+        k = np.rint((times - times[0]) * rate).astype(int)
+        if len(k) > 1:
+            dt = np.median(np.diff(times))
+            if abs(dt * rate - 1.0) > 0.1:
+                raise InputError(
+                    f"{source}: reach {rid:g}: frames are {dt * 1000:.1f} ms apart; the "
+                    f"estimator needs {rate:g} Hz frames ({1000 / rate:.1f} ms)"
+                )
+            if np.any(np.diff(k) < 1):
+                raise InputError(f"{source}: reach {rid:g}: two rows fall in one {rate:g} Hz frame")
+        frames = np.full((k[-1] + 1, 3), np.nan)
+        frames[k] = trajectory[idx, 1:4]
+        rays = None
+        if gaze is not None:
+            sel = np.ones(len(gaze), bool) if gaze_reach is None else gaze_reach == rid
+            rays = gaze[sel]
+        detector = ReachOnsetDetector(OnsetParams(rate=rate))
+        state, onset, cache, window, sums = detector.initial_state(), None, None, None, None
+        row_of_frame = {int(f): int(i) for f, i in zip(k, idx, strict=True)}
+        for f in range(len(frames)):
+            point = frames[f]
+            if onset is None:
+                state, found = detector.step(state, f, point)
+                if found is not None:
+                    try:
+                        cache = abc.make_cache(found.start)
+                    except SurrogateCoverageError as e:
+                        raise InputError(f"{source}: reach {rid:g}: {e}") from None
+                    onset = found
+                    window, sums = abc.new_window()
+                    for j in range(found.frame, f + 1):
+                        window, sums = abc.step(cache, window, sums, frames[j])
+            else:
+                window, sums = abc.step(cache, window, sums, point)
+            if f not in row_of_frame:
+                continue
+            now = times[0] + f / rate
+            origins = directions = None
+            if rays is not None and len(rays):
+                recent = rays[
+                    (rays[:, 0] > now - params.gaze_window + 1e-9) & (rays[:, 0] <= now + 1e-9)
+                ]
+                if len(recent):
+                    origins, directions = recent[:, 1:4], recent[:, 4:7]
+            mixture = make_mixture(
+                params, z, pose, origins, directions, cubes_xyz, None, table_half
+            )
+            lw = grid_log_weights(mixture, abc.cells)
+            post = abc.posterior(sums, window, lw) if onset is not None else abc.prior_posterior(lw)
+            out[row_of_frame[f]] = cube_probabilities(
+                post.weights, abc.cells, cubes_xyz, float(est.object_radius), post.map_target
+            )
+    return out
+
+
+def predict_files(scenario, trajectory_csv, cubes_csv, gaze_csv=None, out_csv="probs.csv"):
+    """Reads the files, predicts and writes ``out_csv``; returns the number of rows written."""
+    traj, extra, lines = read_numeric(trajectory_csv, ("t", "x", "y", "z"), ("reach",))
+    if len(traj) == 0:
+        raise InputError(f"{trajectory_csv}: no valid rows (every row has a NaN or is empty)")
+    reach = extra.get("reach")
+    _split_reaches(trajectory_csv, traj[:, 0], reach, lines)  # t increases within each reach
+    names, cubes = read_cubes(cubes_csv)
+    gaze = gaze_reach = None
+    if gaze_csv is not None:
+        gaze, gextra, _ = read_numeric(
+            gaze_csv, ("t", "ox", "oy", "oz", "dx", "dy", "dz"), ("reach",)
+        )
+        gaze_reach = gextra.get("reach")
+        if reach is not None and gaze_reach is None:
+            raise InputError(
+                f"{gaze_csv}: the trajectory has a reach column; the gaze needs one too"
+            )
+    probs = predict(scenario, traj, cubes, gaze, reach, gaze_reach, str(trajectory_csv))
+    out = pathlib.Path(out_csv)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with out.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow((["reach"] if reach is not None else []) + ["t", *names])
+        for i in range(len(traj)):
+            lead = [f"{reach[i]:g}"] if reach is not None else []
+            w.writerow(lead + [f"{traj[i, 0]:.6g}"] + [f"{p:.6f}" for p in probs[i]])
+    return len(traj)

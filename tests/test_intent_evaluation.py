@@ -1,0 +1,86 @@
+"""hrc evaluate-intent on a few layouts: the pipeline, the metrics and the CSV (not the figures)."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from diagrams import intent_evaluation as ie
+from diagrams.cli import main
+from diagrams.scenario import SCENARIOS_DIR, load_scenario
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SCENARIOS_DIR / "default.yaml")
+
+
+def test_simulated_reaches_are_observed_through_perception(scenario):
+    records = ie.simulate_layout(scenario, 0, ie.EvaluationConfig(seed_offset=123))
+    assert len(records) == 16
+    assert sorted(r.target for r in records) == list(range(16))
+    for rec in records[:4]:
+        assert 0.6 <= rec.duration <= 1.1
+        assert ie.REST <= rec.onset_time <= ie.REST + 1 / 30
+        valid = np.all(np.isfinite(rec.mocap), axis=1)
+        assert valid.mean() > 0.8 and np.isnan(rec.mocap[~valid]).all()
+        # At rest before the onset, then the hand ends at the true cube (within its scatter).
+        rest = rec.mocap[:25][valid[:25]]
+        assert np.ptp(rest, axis=0).max() < 0.01
+        end = rec.mocap[valid][-1]
+        assert np.linalg.norm(end[:2] - rec.cubes[rec.target, :2]) < 0.03
+        # Gaze: on the box early, on the target cube during the reach.
+        k = int((rec.onset_time + 0.5 * rec.duration) * 30)
+        o, d = rec.gaze[k, :3], rec.gaze[k, 3:]
+        hit = o + (rec.cubes[rec.target, 2] - o[2]) / d[2] * d
+        assert np.linalg.norm(hit[:2] - rec.cubes[rec.target, :2]) < 0.08
+    # Layouts keep the 5 cm edge gap (centres at least 9.5 cm apart).
+    c = records[0].cubes[:, :2]
+    d = np.linalg.norm(c[:, None] - c[None], axis=2) + np.eye(16)
+    assert d.min() > 0.095 - 0.011  # detection noise up to 5 mm per axis
+
+
+def test_velocity_baseline_follows_the_ray_and_nearest_hand_the_position():
+    cubes = np.array([[0.0, 0.0, 0.02], [0.3, 0.0, 0.02], [0.3, 0.3, 0.02]])
+    mocap = np.array([[0.0, 0.3, 0.1], [0.05, 0.25, 0.1], [0.1, 0.2, 0.1], [0.15, 0.15, 0.1]])
+    assert ie.nearest_hand(mocap, 3, cubes) == 0
+    assert ie.velocity_ray(mocap, 3, cubes, 3, 30.0, 0.05) == 1
+    still = np.tile([0.25, 0.28, 0.1], (4, 1))
+    assert ie.velocity_ray(still, 3, cubes, 3, 30.0, 0.05) == 2  # too slow: nearest the hand
+
+
+@pytest.mark.slow
+def test_evaluate_intent_writes_the_csv_and_plot_with_every_method_and_fraction(tmp_path, capsys):
+    out = tmp_path / "intent"
+    code = main(
+        ["evaluate-intent", "--layouts", "2", "--out", str(out), "--workers", "1", "--quiet",
+         "--seed-offset", "321"]
+    )  # fmt: skip
+    assert code == 0
+    assert (out / "accuracy.png").stat().st_size > 10_000
+    with (out / "accuracy.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    methods = {r["method"] for r in rows}
+    assert set(ie.METHODS) <= methods
+    assert "abc_objects - velocity_ray" in methods
+    for m in ie.METHODS:
+        mine = [r for r in rows if r["method"] == m]
+        assert [float(r["fraction"]) for r in mine] == list(ie.FRACTIONS)
+        for r in mine:
+            assert 0.0 <= float(r["top1_lo"]) <= float(r["top1"]) <= float(r["top1_hi"]) <= 1.0
+            assert 0.0 <= float(r["p_true"]) <= 1.0 and 0.0 <= float(r["brier"]) <= 2.0
+            assert int(r["reaches"]) == 32
+    band = [
+        r
+        for r in rows
+        if r["method"] == "abc_objects - velocity_ray" and r["fraction"] == "0.30-0.80"
+    ]
+    assert len(band) == 1
+    # Sanity of the measurement itself: with the whole reach seen, the mixture knows the cube,
+    # and before the onset the ABC is its prior (the gaze prior already points at the target).
+    by = {(r["method"], r["fraction"]): float(r["top1"]) for r in rows}
+    assert by[("abc_mixture", "1.00")] >= 0.9
+    assert by[("nearest_hand", "1.00")] >= 0.9
+    assert by[("abc_uniform", "0.10")] < 0.3
+    printed = capsys.readouterr().out
+    assert "abc_mixture" in printed and "objects-prior ABC" in printed
