@@ -142,6 +142,8 @@ class EstimatorConfig:
     fallback_quantile: float = 0.01
     # A cell's mass goes to the nearest cube within this distance, m.
     object_radius: float = 0.05
+    # Torch threads of the first inference (1: about 3 ms and immune to a busy core; 0: torch's).
+    threads: int = 1
     # Prior mixture weights [proximity, gaze, objects] (systems/prior_mixture.py); a component
     # without data drops out and the rest renormalise.
     prior_weights: list[float] = dc.field(

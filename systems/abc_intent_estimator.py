@@ -330,6 +330,9 @@ class GridAbc:
     ``GridAbc()`` uses the shipped surrogate, the grid of its card and the default tolerance.
     ``grid``: a :class:`systems.reach_grid.ReachGrid` (its person's height and cells must be
     covered by the card unless ``require_coverage=False``, for benchmarks on other grids).
+    ``threads``: torch threads for the first inference (None: torch's current setting). On a
+    2-core machine, 2 threads take about 2 ms when the other core is free but 40 ms when another
+    process holds it (OpenMP threads spin at barriers); 1 thread takes about 3 ms either way.
     Stateful use: ``start_reach(start)`` then ``observe(point)`` per frame. The pure pieces
     (:meth:`make_cache`, :meth:`new_window`, :meth:`step`, :meth:`posterior`) let a LeafSystem
     keep every changing value in its Context.
@@ -347,6 +350,7 @@ class GridAbc:
         fallback_quantile: float = DEFAULT_FALLBACK_QUANTILE,
         require_coverage: bool = True,
         start_margin: float = DEFAULT_START_MARGIN,
+        threads: int | None = None,
     ):
         self.surrogate = surrogate or load_surrogate()
         card = self.surrogate.card
@@ -370,6 +374,7 @@ class GridAbc:
         self.kernel = kernel
         self.fallback_quantile = float(fallback_quantile)
         self.start_margin = float(start_margin)
+        self.threads = None if threads is None else int(threads)
         self.cells = np.ascontiguousarray(self.grid.cells_world, dtype=float)
         self.n_cells = len(self.cells)
         self.n_durations = len(self.durations)
@@ -408,8 +413,15 @@ class GridAbc:
         start = self.check_start(start_xyz)
         if out is None:
             out = torch.empty(N_OUTPUTS, self.n_rows)
-        with torch.no_grad():
-            self.folded.run(self._prepared, start, out, self._scratch)
+        before = torch.get_num_threads()
+        if self.threads is not None and self.threads != before:
+            torch.set_num_threads(self.threads)  # cheap (0.3 us); restored below
+        try:
+            with torch.no_grad():
+                self.folded.run(self._prepared, start, out, self._scratch)
+        finally:
+            if torch.get_num_threads() != before:
+                torch.set_num_threads(before)
         traj = out.numpy().reshape(N_SAMPLES, 3, self.n_rows)
         return TrajectoryCache(start, traj)
 
@@ -545,6 +557,7 @@ def grid_abc_for(scenario) -> GridAbc:
         window=cfg.window,
         kernel=cfg.kernel,
         fallback_quantile=cfg.fallback_quantile,
+        threads=cfg.threads or None,
     )
 
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 from pydrake.systems.analysis import Simulator
 
 from diagrams.scenario import load_scenario
@@ -204,11 +205,14 @@ def test_a_start_outside_the_card_is_refused(abc, start):
         GridAbc().observe(start)
 
 
-def test_a_scenarios_grid_abc_uses_its_settings_and_refuses_another_person(abc):
+def test_a_scenarios_grid_abc_uses_its_settings_and_refuses_another_person(abc, start):
     scenario = load_scenario(None, ["estimator.tolerance=0.03", "estimator.durations=[0.8, 1.0]"])
     from_scenario = grid_abc_for(scenario)
     assert from_scenario.tolerance == 0.03 and from_scenario.n_durations == 2
     assert from_scenario.kernel == "uniform" and from_scenario.window == 30
+    before = torch.get_num_threads()
+    from_scenario.make_cache(start)
+    assert from_scenario.threads == 1 and torch.get_num_threads() == before
     np.testing.assert_allclose(from_scenario.cells, abc.cells)  # the default person's grid
     with pytest.raises(SurrogateCoverageError, match="height"):
         grid_abc_for(load_scenario(None, ["human.height=1.80"], validate=False))
