@@ -579,8 +579,8 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
     if s.cubes:
         layout.check_explicit_cubes(scenario, source)
     else:
-        try:
-            layout.random_layout(s, scenario.seed)
+        try:  # the seeded layout the diagram will use: inside the region and the reach grid
+            layout.cube_layout(scenario)
         except layout.LayoutError as e:
             raise ScenarioError(f"{source}: {e}") from None
     if check_reach:
