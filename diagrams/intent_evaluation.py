@@ -497,8 +497,8 @@ def plot(result: EvaluationResult, path) -> None:
     fr = np.asarray(result.config.fractions) * 100
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     styles = {
-        "abc_mixture": ("C0", "-", 2.4),
-        "abc_gaze": ("C1", "-", 1.4),
+        "abc_mixture": ("C0", "-", 1.8),
+        "abc_gaze": ("C1", "-", 3.0),
         "abc_objects": ("C2", "-", 1.4),
         "abc_proximity": ("C4", "-", 1.2),
         "abc_uniform": ("C7", "-", 1.0),
@@ -509,7 +509,8 @@ def plot(result: EvaluationResult, path) -> None:
     for method in METHODS:
         color, ls, lw = styles[method]
         y = [result.value(method, f / 100) * 100 for f in fr]
-        ax.plot(fr, y, ls, color=color, lw=lw, marker="o", ms=3, label=method)
+        z = 3 if method == "abc_mixture" else 2
+        ax.plot(fr, y, ls, color=color, lw=lw, marker="o", ms=3, label=method, zorder=z)
     lo = [100 * r["top1_lo"] for r in result.rows if r["method"] == "abc_mixture"]
     hi = [100 * r["top1_hi"] for r in result.rows if r["method"] == "abc_mixture"]
     ax.fill_between(fr, lo, hi, color="C0", alpha=0.15, lw=0)
