@@ -275,3 +275,37 @@ def test_leaf_system_objects_and_dropouts(system):
     assert system.GetOutputPort("prior").Eval(ctx).names == ("proximity", "objects")
     lw = system.GetOutputPort("prior_log_weights").Eval(ctx)
     assert np.all(np.isfinite(lw))
+
+
+def test_prior_mixture_feeds_the_estimator_whose_posterior_before_an_onset_is_that_prior():
+    from pydrake.systems.framework import DiagramBuilder
+
+    from systems.abc_intent_estimator import AbcIntentEstimator, GridAbc
+
+    abc = GridAbc()
+    builder = DiagramBuilder()
+    prior = builder.AddSystem(PriorMixture(abc.grid, PriorParams(), max_objects=16))
+    estimator = builder.AddSystem(AbcIntentEstimator(abc, max_objects=16))
+    builder.Connect(
+        prior.GetOutputPort("prior_log_weights"), estimator.GetInputPort("prior_log_weights")
+    )
+    builder.ExportInput(prior.GetInputPort("human_pose"), "human_pose")
+    builder.ExportInput(prior.GetInputPort("gaze_ray"), "gaze_ray")
+    builder.ExportInput(estimator.GetInputPort("hand_position"), "hand_position")
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = sim.get_mutable_context()
+    target = abc.cells[len(abc.cells) // 2]
+    eye = np.array([-0.53, 0.0, 0.68])
+    d = (target - eye) / np.linalg.norm(target - eye)
+    diagram.GetInputPort("human_pose").FixValue(ctx, [-0.6, 0.0, 0.0])
+    diagram.GetInputPort("gaze_ray").FixValue(ctx, np.concatenate([eye, d]))
+    home = abc.grid.to_world(abc.surrogate.card.start_centre[None])[0]
+    diagram.GetInputPort("hand_position").FixValue(ctx, home)
+    sim.Initialize()
+    sim.AdvanceTo(0.25)
+    est_ctx = estimator.GetMyContextFromRoot(ctx)
+    post = estimator.GetOutputPort("posterior").Eval(est_ctx)
+    lw = prior.GetOutputPort("prior_log_weights").Eval(prior.GetMyContextFromRoot(ctx))
+    np.testing.assert_allclose(post, np.exp(lw - lw.max()) / np.exp(lw - lw.max()).sum(), rtol=1e-9)
+    assert np.linalg.norm(abc.cells[np.argmax(post)][:2] - target[:2]) < 0.015
