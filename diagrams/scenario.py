@@ -130,7 +130,7 @@ class EstimatorConfig:
     surrogate: str = ""
     # Minimum-jerk durations of the grid's rows, s (the nuisance, marginalised).
     durations: list[float] = dc.field(
-        default_factory=lambda: [0.7, 0.9, 1.1], metadata=_shape(None)
+        default_factory=lambda: [0.6, 0.75, 0.9, 1.05, 1.2], metadata=_shape(None)
     )
     # RMS windowed error of an accepted row (the Gaussian kernel's scale), m.
     tolerance: float = 0.06

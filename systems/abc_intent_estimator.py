@@ -25,14 +25,17 @@ The inference (the paper's Sections III and IV-E):
   until ``n`` are accepted or the budget is spent.
 
 Defaults (``EstimatorConfig``): uniform kernel, RMS tolerance 6 cm, window 30 points (1 s),
-durations 0.7, 0.9 and 1.1 s, fallback quantile 1 %. Chosen on 150 synthetic human-like reaches
-that are not the generator's family (speed peaking early, 3-10 cm lift, +-3 cm bow, 4 mm
-endpoint scatter, 1 mm noise, onset from the detector, 16 cubes, no prior): top-1 cube at
-25/50/75/100 % of the reach 0.09/0.76/0.91/0.99, the best log score mid-reach of the settings
-tried (2-6 cm, windows 5-30, both kernels, 1/3/5 durations); a tight 2 cm tolerance falls back
-on most frames, one duration loses 5-10 points, and the Gaussian kernel spreads mass between
-the cubes. The early posterior is flat by design (the reach has said little yet). The priors
-and the simulated person's own motion (later issues) will move these numbers.
+five durations 0.6-1.2 s (the trained range), fallback quantile 1 %. Chosen first on 150
+synthetic human-like reaches that are not the generator's family (speed peaking early, 3-10 cm
+lift, +-3 cm bow, 4 mm endpoint scatter, 1 mm noise, onset from the detector, 16 cubes, no
+prior: top-1 cube at 25/50/75/100 % of the reach 0.09/0.76/0.91/0.99 with three durations, the
+best log score mid-reach among 2-6 cm, windows 5-30, both kernels, 1/3/5 durations; 2 cm falls
+back on most frames, one duration loses 5-10 points, the Gaussian kernel spreads mass between
+the cubes), then checked on ``hrc evaluate-intent --seed-offset 0`` (the simulated person, 64
+reaches, development seeds): motion alone (uniform prior) 62.5/84.4 % top-1 at 50/75 % with
+five durations against 53.1/76.6 % with three; 4 cm with a 10-point window is better late but
+costs the prior mixture 14 points at 50 %; 8 cm is worse throughout. The early posterior is flat
+by design (the reach has said little yet).
 
 Units: metres, seconds; tolerances are RMS distances (m). Points are world-frame; the
 surrogate's base frame is handled inside.
@@ -76,7 +79,7 @@ from systems.reach_surrogate import (
 )
 
 KERNELS = ("uniform", "gaussian")
-DEFAULT_DURATIONS = (0.7, 0.9, 1.1)  # s: the nuisance values of the grid's rows
+DEFAULT_DURATIONS = (0.6, 0.75, 0.9, 1.05, 1.2)  # s: the nuisance values of the grid's rows
 DEFAULT_TOLERANCE = 0.06  # m: windowed RMS error of an accepted row (the kernel's scale)
 DEFAULT_WINDOW = 30  # observed points (1 s at 30 Hz)
 DEFAULT_KERNEL = "uniform"
