@@ -236,26 +236,14 @@ class _Estimator:
     """The grid ABC, the priors and the baselines, applied to recorded reaches."""
 
     def __init__(self, scenario, config: EvaluationConfig):
-        from systems.abc_intent_estimator import GridAbc
-        from systems.reach_grid import reach_grid
+        from systems.abc_intent_estimator import grid_abc_for
         from systems.reach_onset import OnsetParams, ReachOnsetDetector
-        from systems.reach_surrogate import load_surrogate
 
         est = scenario.estimator
         self.config = config
         self.rate = float(est.observation_rate_hz)
         self.radius = float(est.object_radius)
-        surrogate = load_surrogate(est.surrogate or None)
-        surrogate.card.check_person(scenario.human.height)
-        self.abc = GridAbc(
-            surrogate,
-            reach_grid(scenario),
-            durations=est.durations,
-            tolerance=est.tolerance,
-            window=est.window,
-            kernel=est.kernel,
-            fallback_quantile=est.fallback_quantile,
-        )
+        self.abc = grid_abc_for(scenario)
         self.detector = ReachOnsetDetector(OnsetParams(rate=self.rate))
         self.cells = self.abc.cells
         self.prior_params = prior_params(scenario)

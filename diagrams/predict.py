@@ -139,25 +139,14 @@ def predict(scenario, trajectory, cubes_xyz, gaze=None, reach=None, gaze_reach=N
     ``gaze``: ``(g, 7)`` rows [t, ox, oy, oz, dx, dy, dz]; ``reach``/``gaze_reach``: ids.
     """
     from diagrams.intent_evaluation import cube_probabilities, prior_params
-    from systems.abc_intent_estimator import GridAbc
+    from systems.abc_intent_estimator import grid_abc_for
     from systems.prior_mixture import grid_log_weights, make_mixture
-    from systems.reach_grid import reach_grid
     from systems.reach_onset import OnsetParams, ReachOnsetDetector
-    from systems.reach_surrogate import SurrogateCoverageError, load_surrogate
+    from systems.reach_surrogate import SurrogateCoverageError
 
     est = scenario.estimator
     rate = float(est.observation_rate_hz)
-    surrogate = load_surrogate(est.surrogate or None)
-    surrogate.card.check_person(scenario.human.height)
-    abc = GridAbc(
-        surrogate,
-        reach_grid(scenario),
-        durations=est.durations,
-        tolerance=est.tolerance,
-        window=est.window,
-        kernel=est.kernel,
-        fallback_quantile=est.fallback_quantile,
-    )
+    abc = grid_abc_for(scenario)
     params = prior_params(scenario)
     h = scenario.human
     pose = np.array([h.base_xy[0], h.base_xy[1], h.base_yaw])
