@@ -6,7 +6,11 @@ Each reach is one run of the plain core (:class:`systems.human_arm_generator.Hum
   (so the data cover the region, not only the cell centres), at the grasp height;
 * start: the home hand position plus a uniform offset within :data:`START_HALF_WIDTHS`
   (where the simulated person's retreats end), the arm put there by Drake IK;
-* nuisance: the minimum-jerk duration, uniform in :data:`DURATION_RANGE` (the simulated
+* reference: the generator's default, :data:`REFERENCE` = ``"human_like"`` (a minimum jerk
+  time-warped so the speed peaks at 39 % of the duration, with a 6 cm lift; facts.md, "Human
+  motion"; see :mod:`systems.human_arm_generator`); its kind and parameters are recorded in
+  the file (``reference``, JSON) and in the chunks' fingerprint;
+* nuisance: the reference's duration, uniform in :data:`DURATION_RANGE` (the simulated
   person's reaches take 0.6-1.1 s, facts.md; the range covers them with a margin); the gains
   are the paper's and are not varied;
 * obstacle-free: a documented assumption of the estimator built on these data.
@@ -30,9 +34,17 @@ from collections.abc import Callable
 import numpy as np
 
 from diagrams import human_model
-from systems.human_arm_generator import N_SAMPLES, SAMPLE_RATE, GeneratorParams, HumanArmCore
+from systems.human_arm_generator import (
+    DEFAULT_REFERENCE,
+    N_SAMPLES,
+    SAMPLE_RATE,
+    GeneratorParams,
+    HumanArmCore,
+    reference_parameters,
+)
 
-DURATION_RANGE = (0.6, 1.2)  # s, the minimum-jerk reference's duration (nuisance)
+REFERENCE = DEFAULT_REFERENCE  # the generator reference the reaches follow
+DURATION_RANGE = (0.6, 1.2)  # s, the reference's duration (nuisance)
 START_HALF_WIDTHS = (0.05, 0.05, 0.03)  # m, start box around the home hand position (base)
 VALID_DISTANCE = 0.03  # m: a reach ending farther than this from its target is excluded
 CHUNK_SIZE = 200
@@ -74,6 +86,8 @@ class DatasetSpec:
             "duration_range": list(DURATION_RANGE),
             "start_half_widths": list(START_HALF_WIDTHS),
             "gains": dc.asdict(GeneratorParams()),
+            "reference": reference_parameters(REFERENCE),
+            "start_centre": [round(float(v), 6) for v in home_hand_position(self.height)],
         }
 
 
@@ -119,7 +133,9 @@ def generate_chunk(spec: DatasetSpec, k: int) -> dict[str, np.ndarray]:
             q0 = core.start_posture(out["starts"][i], q_seed)
         except ValueError:
             continue  # an unreachable start: counted as excluded
-        result = core.reach(out["targets"][i], q0=q0, duration=float(out["duration"][i]))
+        result = core.reach(
+            out["targets"][i], q0=q0, duration=float(out["duration"][i]), reference_kind=REFERENCE
+        )
         trajectories[i] = result.hand
     out["trajectories"] = trajectories
     out["final_error"] = np.linalg.norm(trajectories[:, -1] - out["targets"], axis=1)
@@ -190,7 +206,8 @@ def generate_dataset(
 
     ``progress(done, total)`` is called as reaches finish. Arrays written: ``trajectories``
     (N, 90, 3), ``targets`` (N, 3), ``starts`` (N, 3), ``duration`` (N,), ``cell_index`` (N,),
-    ``final_error`` (N,), the grid (``grid_cells``, ``grid_spacing``), the placement of the
+    ``final_error`` (N,), the grid (``grid_cells``, ``grid_spacing``), the reference's kind and
+    parameters (``reference``, a JSON string), the placement of the
     base frame used (``X_W_base``), the ranges and the gains; valid reaches only.
     """
     from systems.reach_grid import reach_grid
@@ -261,6 +278,7 @@ def generate_dataset(
         grid_spacing=np.array(grid.spacing),
         X_W_base=grid.X_W_base.GetAsMatrix4(),
         duration_range=np.array(DURATION_RANGE),
+        reference=np.array(json.dumps(reference_parameters(REFERENCE))),
         start_centre=home_hand_position(spec.height),
         start_half_widths=np.array(START_HALF_WIDTHS),
         valid_distance=np.array(VALID_DISTANCE),

@@ -126,12 +126,19 @@ MASS_FRACTIONS = {
 }
 
 #: Home posture (rad, order of HUMAN_JOINTS): standing relaxed, trunk upright, the left hand
-#: in front of the left hip, palm down, about 0.12 m above a 0.90 m table top; the hand frame is
-#: at about (0.250, 0.201, 1.026) m in the base frame for the default height.
-HOME_POSTURE = (0.0, 0.0, -0.26, 0.08, 0.12, 1.68, 1.27, 0.0, 0.0)
+#: resting just off the table's near edge beside the body, palm down; the hand frame is at
+#: about (0.130, 0.260, 0.960) m in the base frame for the default height (world
+#: (-0.47, 0.26, 0.06) for the default placement), clear of the trunk box (front at base
+#: x = 0.101, |y| <= 0.144) and outside the cube region (near edge at world x = -0.36), so the
+#: robot working the region keeps its distance from the resting hand (DESIGN: >= 10 cm). Found
+#: by :func:`human_hand_ik` for that point from the earlier home (the hand over the table at
+#: base (0.250, 0.201, 1.026), now :data:`RELAXED_POSTURE`).
+HOME_POSTURE = (0.045, -0.016, -0.529, 0.159, 0.042, 1.627, 1.27, 0.008, -0.026)
 
-#: Secondary-task posture for a nullspace pull (equal to the home posture).
-RELAXED_POSTURE = HOME_POSTURE
+#: Secondary-task posture for the generator's nullspace pull and the IK's posture cost: the
+#: earlier home posture (hand in front of the left hip, about 0.12 m above the table), kept as it
+#: was when the home moved so the generator's posture behaviour is unchanged.
+RELAXED_POSTURE = (0.0, 0.0, -0.26, 0.08, 0.12, 1.68, 1.27, 0.0, 0.0)
 
 _SKIN = "0.87 0.70 0.58 1"
 _SHIRT = "0.22 0.36 0.62 1"
@@ -496,7 +503,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
 # --------------------------------------------------------------------------- IK
 
 
-#: Weights of the quadratic cost toward HOME_POSTURE in the IK: small, and larger on the torso
+#: Weights of the quadratic cost toward RELAXED_POSTURE in the IK: small, and larger on the torso
 #: so that reaches are made with the arm first (as people do) and the trunk only helps.
 _POSTURE_WEIGHTS = np.diag([0.05, 0.05, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01])
 
@@ -542,7 +549,8 @@ def human_hand_ik(
     Drake's InverseKinematics on a cached arm-only plant (built once per height): a position
     constraint (box of half-width tolerance/sqrt(3), so the Euclidean error is within
     ``tolerance``), the model's joint limits, a position cost toward the target and a small
-    quadratic cost toward HOME_POSTURE (heavier on the torso); tries ``q_seed`` (if given), HOME_POSTURE and a
+    quadratic cost toward RELAXED_POSTURE (heavier on the torso); tries ``q_seed`` (if given),
+    HOME_POSTURE, RELAXED_POSTURE and a
     forward-reach seed. Returns (success, q, hand position error in m); on failure q is the
     best (least-error) solution found, clipped to the joint limits.
     """
@@ -554,6 +562,7 @@ def human_hand_ik(
     X_W_base = X_W_base if X_W_base is not None else RigidTransform()
     p_base = X_W_base.inverse().multiply(np.asarray(target_xyz_W, dtype=float).reshape(3))
     q_home = np.asarray(HOME_POSTURE, dtype=float)
+    q_relaxed = np.asarray(RELAXED_POSTURE, dtype=float)
     hand = plant.GetFrameByName(HAND_FRAME)
     world = plant.world_frame()
     box = np.full(3, tolerance / math.sqrt(3.0))
@@ -562,6 +571,7 @@ def human_hand_ik(
     if q_seed is not None:
         seeds.append(np.asarray(q_seed, dtype=float))
     seeds.append(q_home)
+    seeds.append(q_relaxed)
     seeds.append(np.array([0.0, 0.1, 0.9, 0.1, 0.1, 0.8, 1.0, 0.0, 0.0]))
 
     eval_context = plant.CreateDefaultContext()
@@ -571,7 +581,7 @@ def human_hand_ik(
         q = ik.q()
         ik.AddPositionConstraint(hand, np.zeros(3), world, p_base - box, p_base + box)
         ik.AddPositionCost(world, p_base, hand, np.zeros(3), 100.0 * np.eye(3))
-        ik.get_mutable_prog().AddQuadraticErrorCost(_POSTURE_WEIGHTS, q_home, q)
+        ik.get_mutable_prog().AddQuadraticErrorCost(_POSTURE_WEIGHTS, q_relaxed, q)
         result = Solve(ik.prog(), np.clip(seed, lower, upper))
         q_sol = np.clip(result.GetSolution(q), lower, upper)
         err = float(np.linalg.norm(_hand_position(plant, eval_context, q_sol) - p_base))

@@ -18,6 +18,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from diagrams import human_model
 from systems.hand_reference import HandReference
 from systems.human_arm_generator import (
+    DEFAULT_REFERENCE,
     N_SAMPLES,
     SAMPLE_RATE,
     GeneratorParams,
@@ -31,7 +32,7 @@ def make_reach_generation_diagram(
     *,
     height: float = human_model.DEFAULT_HEIGHT,
     duration: float = 0.9,
-    reference_kind: str = "min_jerk",
+    reference_kind: str = DEFAULT_REFERENCE,
     params: GeneratorParams | None = None,
     obstacles_W=None,
     X_W_base: RigidTransform | None = None,

@@ -68,12 +68,12 @@ class SceneConfig:
     # The region both arms reach, as a convex polygon of world (x, y) vertices, counter-clockwise.
     cube_region: list[list[float]] = dc.field(
         default_factory=lambda: [
-            [-0.38, -0.22],
+            [-0.36, -0.22],
             [-0.10, -0.22],
             [0.03, -0.05],
             [0.03, 0.32],
             [-0.20, 0.52],
-            [-0.38, 0.52],
+            [-0.36, 0.52],
         ],
         metadata=_shape(None, 2),
     )

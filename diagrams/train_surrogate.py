@@ -160,6 +160,9 @@ def make_card(data, data_path, config, n_train, n_test, test_errors, train_error
             "excluded": int(data["excluded"]) if "excluded" in data else None,
             "seed": int(data["seed"]) if "seed" in data else None,
             "generator_gains_kp_ki_kd": np.asarray(data.get("gains", [])).tolist(),
+            "generator_reference": (
+                json.loads(str(data["reference"])) if "reference" in data else {"kind": "min_jerk"}
+            ),
         },
         "split": {
             "train": n_train,

@@ -12,12 +12,12 @@ scene:
   min_edge_gap: 0.05
   # The region both arms reach (convex, counter-clockwise, world x y); cubes spawn inside it.
   cube_region:
-    - [-0.38, -0.22]
+    - [-0.36, -0.22]
     - [-0.10, -0.22]
     - [0.03, -0.05]
     - [0.03, 0.32]
     - [-0.20, 0.52]
-    - [-0.38, 0.52]
+    - [-0.36, 0.52]
 human:
   height: 1.69
   base_xy: [-0.60, 0.0]

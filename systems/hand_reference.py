@@ -1,4 +1,4 @@
-"""A hand reference source: the generator's default minimum-jerk ramp (or the paper's step).
+"""A hand reference source: the generator's human-like ramp (or plain minimum jerk, or the step).
 
 .. pydrake_system::
     name: HandReference
@@ -12,17 +12,19 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.human_arm_generator import reference
+from systems.human_arm_generator import DEFAULT_REFERENCE, reference
 
 
 class HandReference(LeafSystem):
     """x_des(t) and its velocity v_ff(t) from ``start`` to ``target`` (3 each, any one frame).
 
-    ``kind`` ``"min_jerk"``: a minimum-jerk ramp over ``duration`` s starting at t = 0;
-    ``"step"``: the target from t = 0 with zero velocity. Both outputs depend on time only.
+    ``kind`` ``"human_like"`` (default): the time-warped minimum jerk with a lift of
+    :func:`systems.human_arm_generator.human_like` over ``duration`` s starting at t = 0;
+    ``"min_jerk"``: a plain minimum-jerk ramp; ``"step"``: the target from t = 0 with zero
+    velocity. Both outputs depend on time only.
     """
 
-    def __init__(self, start, target, duration: float = 0.9, kind: str = "min_jerk"):
+    def __init__(self, start, target, duration: float = 0.9, kind: str = DEFAULT_REFERENCE):
         super().__init__()
         self._start = np.asarray(start, dtype=float).copy()
         self._target = np.asarray(target, dtype=float).copy()

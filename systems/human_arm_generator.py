@@ -21,12 +21,23 @@ zero and continuous at rho_0 and unbounded as rho -> 0 (so the hand cannot pass 
 rho_0 it is about Krep (rho_0 - rho), the paper's linear Krep (x - x_obj) law with units of 1/s,
 but it vanishes away from the obstacle instead of growing with the distance (which can run away).
 
-The reference. A fixed target (the paper's step, ``reference="step"``) makes the hand fastest
-at t = 0, unlike a person (facts.md, "Measured here"). The default (``reference="min_jerk"``)
-is a minimum-jerk ramp from the start to the target over ``duration`` s (Flash & Hogan 1985:
-bell-shaped speed peaking at mid-movement), given with its velocity as the feed-forward v_ff,
-so the hand moves like a person and the PID only corrects the tracking residual. The ramp's
-duration is the nuisance parameter (see ``diagrams/dataset.py`` for its range).
+The reference. A fixed target (the paper's step, ``reference_kind="step"``) makes the hand
+fastest at t = 0, unlike a person (facts.md, "Measured here"). A plain minimum-jerk ramp
+(``"min_jerk"``, Flash & Hogan 1985) is bell-shaped but symmetric: its speed peaks at 50 % of
+the movement on a straight line. People's reach-to-grasp speed peaks earlier, at about 35-45 %,
+with a long slow approach, and the hand lifts on the way (facts.md, "Human motion"); a
+generator that peaks late reads a person's early speed peak and lift as a farther target. The
+default (``"human_like"``) is therefore a time-warped minimum jerk with a lift,
+
+    s(tau) = MJ(tau^gamma),   x_des = start + s (target - start) + lift sin^2(pi s) z_base,
+
+with tau = t / duration, gamma = :data:`HUMAN_LIKE_GAMMA` = 0.8 (speed peak at 39 % of the
+duration, inside facts.md's 35-45 %) and lift = :data:`HUMAN_LIKE_LIFT` = 0.06 m (the middle of
+the lifts of facts.md's reaches). Both numbers come from facts.md and were checked on tuning
+seeds (500+) with ``benchmarks/probe_generator_reference.py``, never on the intent evaluation's
+seeds or against its motion model's parameters. Each reference is given with its velocity as the
+feed-forward v_ff, so the PID only corrects the tracking residual. The duration is the nuisance
+parameter (see ``diagrams/dataset.py`` for its range).
 
 One reach: 3 s at 30 Hz = a (90, 3) hand trajectory; sample k is the hand at t = k / 30 s,
 sample 0 the start.
@@ -60,7 +71,13 @@ SAMPLE_RATE = 30.0  # Hz: the observations' rate
 HORIZON = 3.0  # s
 N_SAMPLES = 90  # 3 s at 30 Hz
 N_JOINTS = len(human_model.HUMAN_JOINTS)
-REFERENCES = ("min_jerk", "step")
+REFERENCES = ("human_like", "min_jerk", "step")
+DEFAULT_REFERENCE = "human_like"
+#: Time warp of the human-like reference: s = MJ(tau^0.8) peaks at 39 % of the duration
+#: (facts.md, "Human motion": reach-to-grasp speed peaks at about 35-45 %).
+HUMAN_LIKE_GAMMA = 0.8
+#: Vertical lift of the human-like reference at mid-path, m (facts.md, "Human motion").
+HUMAN_LIKE_LIFT = 0.06
 
 
 @dc.dataclass(frozen=True)
@@ -102,12 +119,55 @@ def step_reference(start, target, times) -> tuple[np.ndarray, np.ndarray]:
     return np.tile(np.asarray(target, dtype=float), (n, 1)), np.zeros((n, 3))
 
 
+def human_like(
+    start,
+    target,
+    duration: float,
+    times,
+    gamma: float = HUMAN_LIKE_GAMMA,
+    lift: float = HUMAN_LIKE_LIFT,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Time-warped minimum jerk with a lift: s = MJ(tau^gamma), plus ``lift`` sin^2(pi s) on z.
+
+    tau = t / ``duration``; gamma < 1 moves the speed peak before mid-movement (0.8: 39 %),
+    gamma = 1 and lift = 0 give :func:`minimum_jerk`. z is the frame's third axis (up in the
+    person's base frame). Returns positions and velocities, each (len(times), 3); constant at
+    the target from t = duration.
+    """
+    start, target = np.asarray(start, dtype=float), np.asarray(target, dtype=float)
+    t = np.asarray(times, dtype=float)
+    tau = np.clip(t / duration, 0.0, 1.0)
+    u = tau**gamma
+    s = u**3 * (10.0 - 15.0 * u + 6.0 * u**2)
+    # ds/dt = MJ'(u) du/dt with du/dt = gamma tau^(gamma - 1) / duration (finite for tau > 0).
+    moving = (tau > 0.0) & (tau < 1.0)
+    du = np.zeros_like(tau)
+    du[moving] = gamma * tau[moving] ** (gamma - 1.0) / duration
+    ds = 30.0 * u**2 * (1.0 - u) ** 2 * du
+    x = start + s[:, None] * (target - start)
+    v = ds[:, None] * (target - start)
+    x[:, 2] += lift * np.sin(np.pi * s) ** 2
+    v[:, 2] += lift * np.pi * np.sin(2.0 * np.pi * s) * ds
+    return x, v
+
+
 def reference(kind: str, start, target, duration: float, times):
-    """Positions and velocities of a ``"min_jerk"`` or ``"step"`` reference at ``times``."""
+    """Positions and velocities of a ``"human_like"``, ``"min_jerk"`` or ``"step"`` reference."""
+    if kind == "human_like":
+        return human_like(start, target, duration, times)
     if kind == "min_jerk":
         return minimum_jerk(start, target, duration, times)
     if kind == "step":
         return step_reference(start, target, times)
+    raise ValueError(f"reference must be one of {REFERENCES}, got {kind!r}")
+
+
+def reference_parameters(kind: str) -> dict:
+    """The parameters of a reference kind (recorded with a dataset)."""
+    if kind == "human_like":
+        return {"kind": kind, "gamma": HUMAN_LIKE_GAMMA, "lift": HUMAN_LIKE_LIFT}
+    if kind in REFERENCES:
+        return {"kind": kind}
     raise ValueError(f"reference must be one of {REFERENCES}, got {kind!r}")
 
 
@@ -273,7 +333,7 @@ class HumanArmCore:
         q0=None,
         start=None,
         duration: float = 0.9,
-        reference_kind: str = "min_jerk",
+        reference_kind: str = DEFAULT_REFERENCE,
         x_des=None,
         v_ff=None,
         obstacles=None,

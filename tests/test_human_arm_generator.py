@@ -12,6 +12,7 @@ from systems.human_arm_generator import (
     N_SAMPLES,
     GeneratorParams,
     HumanArmCore,
+    human_like,
     minimum_jerk,
     repulsion,
 )
@@ -84,15 +85,58 @@ def test_reaches_are_deterministic(core):
     np.testing.assert_array_equal(a.hand, b.hand)
 
 
-def test_min_jerk_reference_peaks_mid_reach_and_the_papers_step_at_the_start(core):
+def _progress_speed_peak(core, target, duration, kind):
+    """Where the hand's speed along start -> target peaks, as a fraction of ``duration``."""
+    r = core.reach(target, duration=duration, reference_kind=kind)
+    axis = (target - r.hand[0]) / np.linalg.norm(target - r.hand[0])
+    progress = np.diff(r.hand, axis=0) @ axis
+    return (np.argmax(progress) + 0.5) / 30 / duration, r
+
+
+@pytest.mark.parametrize("duration", [0.6, 0.9, 1.2])
+def test_the_default_reference_peaks_early_and_lifts_like_a_person(core, duration):
+    # facts.md ("Human motion"): reach-to-grasp speed peaks at about 35-45 % of the movement and
+    # the hand lifts on the way. Default "human_like": MJ(tau^0.8) (39 %) plus a 6 cm lift.
     target = np.array([0.5, 0.25, 0.9225])
-    speed_mj = np.linalg.norm(np.diff(core.reach(target, duration=0.9).hand, axis=0), axis=1)
+    peak_h, r = _progress_speed_peak(core, target, duration, "human_like")
+    peak_mj, r_mj = _progress_speed_peak(core, target, duration, "min_jerk")
+    assert 0.30 <= peak_h <= 0.45
+    assert 0.45 <= peak_mj <= 0.58  # plain minimum jerk: symmetric, mid-movement
+    assert peak_h < peak_mj - 0.05
+    x0, d = r.hand[0], target - r.hand[0]
+    fraction = np.clip((r.hand[:, :2] - x0[:2]) @ d[:2] / (d[:2] @ d[:2]), 0.0, 1.0)
+    above_line = r.hand[:, 2] - (x0[2] + fraction * d[2])
+    assert 0.05 <= above_line.max() <= 0.07  # the 6 cm lift, within 1 cm
+    assert r_mj.hand[:, 2].max() <= max(x0[2], target[2]) + 0.005  # straight: no lift
+    assert np.linalg.norm(r.hand[-1] - target) <= 0.01
+
+
+def test_the_papers_step_is_fastest_at_the_start_and_the_ramps_start_at_rest(core):
+    target = np.array([0.5, 0.25, 0.9225])
+    for kind in ("human_like", "min_jerk"):
+        speed = np.linalg.norm(
+            np.diff(core.reach(target, reference_kind=kind).hand, axis=0), axis=1
+        )
+        assert speed[0] < 0.05 * speed.max()
     speed_step = np.linalg.norm(
         np.diff(core.reach(target, reference_kind="step").hand, axis=0), axis=1
     )
-    assert 0.35 <= (np.argmax(speed_mj) + 0.5) / 30 / 0.9 <= 0.65  # bell-shaped, like a person
     assert np.argmax(speed_step) <= 1  # the fixed target: fastest at t = 0
-    assert speed_mj[0] < 0.05 * speed_mj.max()
+
+
+def test_human_like_reference_velocity_is_its_derivative_and_reduces_to_minimum_jerk():
+    t = np.linspace(0.0, 1.5, 3001)
+    start, target = np.array([0.1, 0.2, 1.0]), np.array([0.5, -0.1, 0.9225])
+    x, v = human_like(start, target, 0.9, t)
+    np.testing.assert_allclose(v[1:-1], np.gradient(x, t, axis=0)[1:-1], atol=2e-3)
+    np.testing.assert_allclose(x[t >= 0.9], np.tile(target, (np.sum(t >= 0.9), 1)), atol=1e-12)
+    x1, v1 = human_like(start, target, 0.9, t, gamma=1.0, lift=0.0)
+    xm, vm = minimum_jerk(start, target, 0.9, t)
+    np.testing.assert_allclose(x1, xm, atol=1e-12)
+    np.testing.assert_allclose(v1, vm, atol=1e-12)
+    # The speed along the path (no lift in x, y) peaks at 39 % of the duration.
+    s_speed = np.linalg.norm(v - v[:, 2:3] * [0, 0, 1], axis=1)
+    assert 0.37 <= t[np.argmax(s_speed)] / 0.9 <= 0.41
 
 
 @pytest.mark.parametrize("target", [(0.5, 0.2, 0.9225), (0.45, -0.1, 0.9225), (0.35, 0.45, 0.9225)])
@@ -100,9 +144,10 @@ def test_repulsion_moves_the_path_3cm_from_an_obstacle_on_the_straight_line(core
     target = np.asarray(target)
     x0 = core.hand_position(HOME)
     obstacle = x0 + 0.5 * (target - x0)
-    free = core.reach(target).hand
+    # The plain minimum-jerk ramp runs on the straight line (the default lifts 6 cm over it).
+    free = core.reach(target, reference_kind="min_jerk").hand
     assert _segment_distances(free, obstacle).min() < 0.01  # without it the hand runs through
-    r = core.reach(target, obstacles=[obstacle])
+    r = core.reach(target, reference_kind="min_jerk", obstacles=[obstacle])
     assert _segment_distances(r.hand, obstacle).min() >= 0.03
     # It never diverges: the hand stays near the task and still ends within 1 cm of the target.
     assert np.all(np.linalg.norm(r.hand - target, axis=1) <= np.linalg.norm(x0 - target) + 0.1)

@@ -227,10 +227,16 @@ def test_home_posture_within_limits_and_places_hand():
     context = plant.CreateDefaultContext()
     plant.SetPositions(context, q)
     p = plant.GetFrameByName("hand").CalcPoseInWorld(context).translation()
-    assert p[0] == pytest.approx(0.25, abs=0.02)
-    assert p[1] == pytest.approx(0.20, abs=0.02)
-    assert 0.10 <= p[2] - TABLE_TOP <= 0.15
+    # The documented home hand: base (0.130, 0.260, 0.960), just off the table's near edge (base
+    # x = 0.15 for the default placement) beside the trunk box (front x = 0.101, |y| <= 0.144).
+    np.testing.assert_allclose(p, [0.130, 0.260, 0.960], atol=0.002)
+    assert p[0] < 0.15 and p[1] > 0.144 + 0.05
+    assert 0.03 <= p[2] - TABLE_TOP <= 0.09
     np.testing.assert_allclose(hm.hand_position(q), p, atol=1e-12)
+    # The nullspace target stays the earlier home: the hand over the table at (0.25, 0.20, 1.026).
+    np.testing.assert_allclose(
+        hm.hand_position(hm.RELAXED_POSTURE), [0.250, 0.201, 1.026], atol=0.002
+    )
 
 
 # (posture, bound on the hand's drift in m): home, and a loaded reach (arm forward and

@@ -7,7 +7,7 @@ from diagrams import human_model
 from systems.human_arm_generator import N_SAMPLES, HumanArmCore
 from systems.human_reach import HumanReachParams, draw_reach
 
-START = np.array([0.25, 0.20, 1.026])  # the home hand (base frame, m)
+START = np.array([0.13, 0.26, 0.96])  # the home hand (base frame, m)
 
 
 def targets(rng, n):

@@ -110,7 +110,7 @@ def test_region_the_robot_cannot_reach_is_rejected(tmp_path):
 def test_layout_that_cannot_be_placed_says_how_much_area_there_is(tmp_path):
     message = _error(tmp_path, "scene:\n  min_edge_gap: 0.15\n")
     assert "cannot place 16 cubes" in message
-    assert "shared region is 0.269 m^2" in message
+    assert "shared region is 0.255 m^2" in message
 
 
 def test_missing_file_is_named():
