@@ -128,16 +128,25 @@ class EstimatorConfig:
     observation_rate_hz: float = 30.0
     # Surrogate folder (weights + card.json); empty: the shipped models/surrogate/.
     surrogate: str = ""
-    # Minimum-jerk durations of the grid's rows, s (the nuisance, marginalised).
+    # Durations of the generator reference of the grid's rows, s (the nuisance, marginalised;
+    # the dataset's 0.6-1.2 s range).
     durations: list[float] = dc.field(
         default_factory=lambda: [0.6, 0.75, 0.9, 1.05, 1.2], metadata=_shape(None)
     )
+    # Similarity defaults, chosen with the human-like surrogate on development seeds only
+    # (``hrc evaluate-intent --seed-offset 0 --layouts 10``, 160 reaches; never the evaluation's
+    # 10,000+): a Gaussian kernel of 1 cm over the last 10 points. The earlier uniform 6 cm /
+    # 30 points accepted most cubes, so the object prior could not rank them. Motion with the
+    # object prior vs the velocity ray over 30-80 % observed (mixture's worst vs gaze alone):
+    # 1 cm/10 -2.1 points (-1.2), 1 cm/15 -2.0 (-1.2), 1.5 cm/10 -2.4 (0.0); sharper settings
+    # gain on motion alone but let motion override gaze early: 0.7 cm/10 -1.2 (-5.0),
+    # 1 cm/6 -0.4 (-3.7), uniform 2 cm/10 (-9.4), failing "mixture never > 2 points below gaze".
     # RMS windowed error of an accepted row (the Gaussian kernel's scale), m.
-    tolerance: float = 0.06
+    tolerance: float = 0.01
     # Observed points in the windowed MSE.
-    window: int = 30
+    window: int = 10
     # "uniform" (accept/reject) or "gaussian".
-    kernel: str = "uniform"
+    kernel: str = "gaussian"
     # Share of rows kept when none is within the tolerance (the fallback).
     fallback_quantile: float = 0.01
     # A cell's mass goes to the nearest cube within this distance, m.
