@@ -4,7 +4,7 @@ Run: ``.venv/bin/python benchmarks/bench_inference.py`` (prints; asserts nothing
 
 * ``start_reach`` (the paper's "first inference": one surrogate trajectory per row) and
   ``observe`` (one later update: running sums plus normalised weights, uniform kernel, fixed
-  tolerance (the default 6 cm), no fallback) at 9,100 rows (the paper's 65 x 140 grid at 1 cm, one duration), at
+  tolerance (the GridAbc default), no fallback) at 9,100 rows (the paper's 65 x 140 grid at 1 cm, one duration), at
   the default grid (its cells x the default durations) and at 100,000 rows (a 250 x 400 grid
   at 2 mm, one duration); medians of 30, torch on 2 threads. The benchmark grids reach beyond
   the trained region (timing only: ``require_coverage=False``).

@@ -1,7 +1,8 @@
 """Probe: how much of the motion-only accuracy gap is the generator's reference shape?
 
-The shipped estimator's generator follows a straight minimum-jerk ramp (speed peak at 50 %); the
-simulated person's hand does not (earlier peak, a lift). This probe replaces the surrogate's
+It was written when the estimator's generator followed a straight minimum-jerk ramp (speed peak
+at 50 %), unlike the simulated person's hand (earlier peak, a lift); its gamma 0.8 and 6 cm lift
+are now the generator's default reference (``human_like``). This probe replaces the surrogate's
 per-reach cache by analytic trajectories of a candidate generator reference, evaluated directly
 (the arm tracks its reference within a few millimetres, so the reference stands in for the
 arm), and runs the intent evaluation's reaches through it:

@@ -4,7 +4,8 @@ The inference (the paper's Sections III and IV-E):
 
 * **Generator**: the neural surrogate (:mod:`systems.reach_surrogate`) of the human-arm
   generator, obstacle-free (a documented assumption: the dataset has no obstacles), conditioned
-  on the hand start, the target and the minimum-jerk duration (the nuisance).
+  on the hand start, the target and the reference's duration (the nuisance); the generator's
+  default reference is human-like (an early speed peak and a lift, :mod:`systems.human_arm_generator`).
 * **Similarity**: the windowed MSE over the last ``window`` valid observed points, time-aligned
   from the reach onset (observation ``k`` frames after the onset is compared with sample ``k``
   of a generated reach; past the 90th sample, with the last one, where generated reaches have
@@ -24,18 +25,20 @@ The inference (the paper's Sections III and IV-E):
   :class:`PhysicsGenerator`), keeps the samples within the tolerance, in vectorised batches,
   until ``n`` are accepted or the budget is spent.
 
-Defaults (``EstimatorConfig``): uniform kernel, RMS tolerance 6 cm, window 30 points (1 s),
-five durations 0.6-1.2 s (the trained range), fallback quantile 1 %. Chosen first on 150
-synthetic human-like reaches that are not the generator's family (speed peaking early, 3-10 cm
-lift, +-3 cm bow, 4 mm endpoint scatter, 1 mm noise, onset from the detector, 16 cubes, no
-prior: top-1 cube at 25/50/75/100 % of the reach 0.09/0.76/0.91/0.99 with three durations, the
-best log score mid-reach among 2-6 cm, windows 5-30, both kernels, 1/3/5 durations; 2 cm falls
-back on most frames, one duration loses 5-10 points, the Gaussian kernel spreads mass between
-the cubes), then checked on ``hrc evaluate-intent --seed-offset 0`` (the simulated person, 64
-reaches, development seeds): motion alone (uniform prior) 62.5/84.4 % top-1 at 50/75 % with
-five durations against 53.1/76.6 % with three; 4 cm with a 10-point window is better late but
-costs the prior mixture 14 points at 50 %; 8 cm is worse throughout. The early posterior is flat
-by design (the reach has said little yet).
+Defaults (``EstimatorConfig``): Gaussian kernel, RMS tolerance 1 cm, window 10 points (1/3 s),
+five durations 0.6-1.2 s (the trained range), fallback quantile 1 %. History: with the earlier
+straight minimum-jerk generator the defaults were uniform, 6 cm, 30 points (chosen on synthetic
+human-like reaches and ``hrc evaluate-intent --seed-offset 0``); that setting accepts most cubes,
+so the object prior cannot rank them. With the human-like generator reference (and the surrogate
+retrained on it) they were re-chosen on development seeds only (``hrc evaluate-intent
+--seed-offset 0 --layouts 10``, 160 reaches; ``benchmarks/probe_generator_reference.py`` on
+tuning seeds 500+ beforehand): 1 cm / 10 points keeps motion with the object prior within about
+2 points of the velocity-ray baseline over 30-80 % observed and the mixture within 2 points of
+gaze alone; sharper settings (0.7 cm, or 6 points) gain on motion alone but let motion override
+gaze early (the mixture 4-5 points below gaze at 30 %); see ``diagrams/scenario.py``. The early
+posterior is flat by design (the reach has said little yet). ``GridAbc``'s own keyword
+defaults (``DEFAULT_TOLERANCE`` etc.) are still the earlier uniform 6 cm / 30 points; scenarios
+(``grid_abc_for``) pass ``EstimatorConfig``'s.
 
 Units: metres, seconds; tolerances are RMS distances (m). Points are world-frame; the
 surrogate's base frame is handled inside.

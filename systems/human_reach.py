@@ -1,7 +1,8 @@
 """The simulated person's hand reference for one reach (plain core), independent of the generator.
 
-The estimator's generator follows a straight minimum-jerk ramp; the simulated person does not.
-Its reference is a different, human-like motion family (facts.md, "Human motion"):
+The estimator's generator follows its own reference (by default a time-warped minimum jerk with a
+fixed 6 cm lift, :mod:`systems.human_arm_generator`); the simulated person does not. Its reference
+is a different, human-like motion family (facts.md, "Human motion"):
 
 * **Timing**: the distance travelled along the path is ``L I_tau(a, b)`` (``L`` the path's
   length, ``tau = t / D``, ``I`` the regularised incomplete Beta function), so the hand's speed

@@ -2,7 +2,7 @@
 
 The network is the paper's shape (hidden layers of 32 and 64, output 90 x 3 = 270) with three
 inputs more than the paper's: the hand start (the original authors' stated future work) and the
-minimum-jerk duration, the nuisance the dataset varies (a surrogate cannot learn variation it is
+reference's duration, the nuisance the dataset varies (a surrogate cannot learn variation it is
 not told about). Inputs ``[start (3), target (3), duration]`` and the output trajectory are in
 the person's **base frame** (``human_base``, the grid's frame), so one surrogate serves any
 placement of the person; :class:`FoldedSurrogate` maps its output into the world.

@@ -172,10 +172,12 @@ def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):
     prior = GridPrior(abc.grid, durations=abc.durations)
     generator = SurrogateGenerator(abc.surrogate, start, abc.grid.X_W_base)
     result = abc_reject(
-        observed, prior, generator, 0.015, n=300, budget=400_000, batch=20_000,
+        observed, prior, generator, 0.015, n=250, budget=400_000, batch=20_000,
         window=abc.window, rng=0,
     )  # fmt: skip
-    assert not result.fallback and result.accepted == 300
+    # The human-like surrogate's reaches differ more from cell to cell than the straight ramp's
+    # did: 293 of the 400,000 seeded samples are within 1.5 cm here, so ask for 250.
+    assert not result.fallback and result.accepted == 250
     assert np.all(result.mse <= 0.015**2)
     assert np.linalg.norm(result.mean()[:3] - grid_post.mean) < 0.01
 
@@ -209,7 +211,7 @@ def test_a_scenarios_grid_abc_uses_its_settings_and_refuses_another_person(abc, 
     scenario = load_scenario(None, ["estimator.tolerance=0.03", "estimator.durations=[0.8, 1.0]"])
     from_scenario = grid_abc_for(scenario)
     assert from_scenario.tolerance == 0.03 and from_scenario.n_durations == 2
-    assert from_scenario.kernel == "uniform" and from_scenario.window == 30
+    assert from_scenario.kernel == "gaussian" and from_scenario.window == 10  # EstimatorConfig
     before = torch.get_num_threads()
     from_scenario.make_cache(start)
     assert from_scenario.threads == 1 and torch.get_num_threads() == before
