@@ -136,11 +136,24 @@ def main(argv=None) -> None:
     one_ms = median_ms(lambda: one.start_reach(start), args.repeats)
     torch.set_num_threads(2)
     print(f"9,100 rows, torch on 1 thread: start_reach {one_ms:.2f} ms")
+    est = scenario.estimator  # the scenarios' kernel, tolerance and window
     gaussian = GridAbc(
-        surrogate, cases[0][1], durations=(0.9,), kernel="gaussian", require_coverage=False
+        surrogate,
+        cases[0][1],
+        durations=(0.9,),
+        kernel=est.kernel,
+        tolerance=est.tolerance,
+        window=est.window,
+        require_coverage=False,
     )
-    _s, g_ms = time_grid(gaussian, start, observed, args.repeats)
-    print(f"9,100 rows, Gaussian kernel: observe {g_ms * 1e3:.1f} us")
+    # an observation from this grid's own cache, so a 1 cm tolerance accepts rows
+    own = gaussian.make_cache(start).traj[:, :, gaussian.n_cells // 2].astype(float)
+    own = own + np.random.default_rng(0).normal(0, 0.003, (90, 3))
+    _s, g_ms = time_grid(gaussian, start, own, args.repeats)
+    print(
+        f"9,100 rows, the scenarios' kernel ({est.kernel}, {est.tolerance * 100:.1f} cm, "
+        f"window {est.window}): observe {g_ms * 1e3:.1f} us"
+    )
 
     # Algorithm 1 on 9,100 surrogate simulations (one batch), prior uniform over the grid
     prior = GridPrior(default.grid, duration_range=surrogate.card.duration_range)

@@ -176,6 +176,46 @@ def _gaussian_weights(
     return total
 
 
+@numba.njit(cache=True, nogil=True)
+def _gaussian_weights_within(
+    sums, threshold, scale, prior_w, use_prior, n_dur, n_cells, out
+):  # pragma: no cover
+    """One pass: out = prior * exp(-sum * scale) marginalised and normalised, and the count of
+    rows within ``threshold`` (prior weight > 0). Returns (accepted, total).
+
+    When a row is accepted its exponent is at most 1/2, so rows past ``_GAUSSIAN_CUTOFF`` weigh
+    below e^-49 of it and are skipped without an ``exp``; with none accepted the caller falls
+    back to a quantile tolerance (and :func:`_gaussian_weights` with an offset).
+    """
+    for c in range(n_cells):
+        out[c] = 0.0
+    limit = _GAUSSIAN_CUTOFF / scale
+    accepted = 0
+    for j in range(n_dur):
+        base = j * n_cells
+        for c in range(n_cells):
+            s = sums[base + c]
+            if s > limit:
+                continue
+            prior = prior_w[c] if use_prior else 1.0
+            if prior <= 0.0:
+                continue
+            if s <= threshold:
+                accepted += 1
+            out[c] += prior * math.exp(-s * scale)
+    total = 0.0
+    for c in range(n_cells):
+        total += out[c]
+    if total > 0.0:
+        inv = 1.0 / total
+        for c in range(n_cells):
+            out[c] *= inv
+    return accepted, total
+
+
+_GAUSSIAN_CUTOFF = 50.0  # kernel exponent beyond which a row's weight is taken as zero
+
+
 # ------------------------------------------------------------------------- per-reach data
 
 
@@ -524,16 +564,19 @@ class GridAbc:
                     sums, threshold, pw_arr, use_prior, self.n_durations, self.n_cells, out
                 )
         else:
-            accepted, best = _count_within(sums, threshold, pw_arr, use_prior, self.n_cells)
-            if accepted == 0:
+            scale = 1.0 / (2.0 * eps * eps * n_in)
+            accepted, total = _gaussian_weights_within(
+                sums, threshold, scale, pw_arr, use_prior, self.n_durations, self.n_cells, out
+            )
+            if accepted == 0 or total <= 0.0:
                 fallback = True
                 threshold = self._quantile_threshold(sums, pw)
                 eps = math.sqrt(threshold / n_in)
                 accepted, best = _count_within(sums, threshold, pw_arr, use_prior, self.n_cells)
-            scale = 1.0 / (2.0 * eps * eps * n_in)
-            _gaussian_weights(
-                sums, scale, best, pw_arr, use_prior, self.n_durations, self.n_cells, out
-            )
+                scale = 1.0 / (2.0 * eps * eps * n_in)
+                _gaussian_weights(
+                    sums, scale, best, pw_arr, use_prior, self.n_durations, self.n_cells, out
+                )
         return Posterior(self, out, sums, n_in, int(accepted), eps, fallback, frames, skipped)
 
     def _quantile_threshold(self, sums, pw) -> float:
