@@ -114,6 +114,19 @@ def _step_sums(traj, k_new, p_new, k_old, p_old, remove, sums_in, sums_out):  # 
 
 
 @numba.njit(cache=True, nogil=True)
+def _normalise(out):  # pragma: no cover
+    """Scales ``out`` to sum 1 (left as is when its sum is not positive); returns the sum."""
+    total = 0.0
+    for c in range(out.shape[0]):
+        total += out[c]
+    if total > 0.0:
+        inv = 1.0 / total
+        for c in range(out.shape[0]):
+            out[c] *= inv
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
 def _uniform_weights(sums, threshold, prior_w, use_prior, n_dur, n_cells, out):  # pragma: no cover
     """Accept rows with sum <= threshold; out = prior over accepted, marginalised, normalised.
 
@@ -128,13 +141,7 @@ def _uniform_weights(sums, threshold, prior_w, use_prior, n_dur, n_cells, out): 
             if sums[base + c] <= threshold:
                 accepted += 1
                 out[c] += prior_w[c] if use_prior else 1.0
-    total = 0.0
-    for c in range(n_cells):
-        total += out[c]
-    if total > 0.0:
-        inv = 1.0 / total
-        for c in range(n_cells):
-            out[c] *= inv
+    total = _normalise(out)
     return accepted, total
 
 
@@ -166,13 +173,7 @@ def _gaussian_weights(
         for c in range(n_cells):
             w = math.exp(-(sums[base + c] - offset) * scale)
             out[c] += w * prior_w[c] if use_prior else w
-    total = 0.0
-    for c in range(n_cells):
-        total += out[c]
-    if total > 0.0:
-        inv = 1.0 / total
-        for c in range(n_cells):
-            out[c] *= inv
+    total = _normalise(out)
     return total
 
 
@@ -203,13 +204,7 @@ def _gaussian_weights_within(
             if s <= threshold:
                 accepted += 1
             out[c] += prior * math.exp(-s * scale)
-    total = 0.0
-    for c in range(n_cells):
-        total += out[c]
-    if total > 0.0:
-        inv = 1.0 / total
-        for c in range(n_cells):
-            out[c] *= inv
+    total = _normalise(out)
     return accepted, total
 
 

@@ -12,6 +12,7 @@ from diagrams import human_model, layout
 from diagrams.collaboration import MakeCollaborationDiagram
 from diagrams.scenario import Scripted, load_scenario
 from systems.attachment import GRAVITY, attachment_wrench
+from tests.scripts import human_carry_waypoints
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -53,24 +54,7 @@ def test_wrench_damps_relative_velocity_critically():
 def carry_run():
     """The human's hand picks cube 0 of test_small, lifts it, and drops it into the box."""
     scenario = load_scenario(REPO / "scenarios/test_small.yaml")
-    X = layout.human_base_pose(scenario)
-    cube = np.array([*scenario.scene.cubes[0][:2], scenario.scene.cube_size / 2])
-    release = layout.box_release_point(scenario.scene)
-    home = np.asarray(scenario.human.home_posture)
-    q_grasp = human_model.human_hand_ik(cube, X, q_seed=home)[1]
-    q_lift = human_model.human_hand_ik(cube + [0, 0, 0.25], X, q_seed=q_grasp)[1]
-    q_over = human_model.human_hand_ik(release + [0, 0, 0.12], X, q_seed=q_lift)[1]
-    q_box = human_model.human_hand_ik(release, X, q_seed=q_over)[1]
-    waypoints = [
-        [0.0, *home],
-        [1.5, *q_grasp],
-        [2.0, *q_grasp],
-        [3.0, *q_lift],
-        [3.8, *q_over],
-        [4.2, *q_box],
-        [4.6, *q_box],
-        [5.6, *home],
-    ]
+    waypoints = human_carry_waypoints(scenario)
     scenario.supervisor.method = Scripted(
         human_waypoints=waypoints, grasps=[[1.7, 1, 0], [4.4, 1, -1]]
     )
