@@ -49,7 +49,9 @@ def _simulate(args) -> int:
         f"{summary['method']}: simulated {result.sim_time:.2f} s in {result.wall_time:.2f} s "
         f"(real-time factor {result.real_time_factor:.2f})"
     )
-    if result.success:
+    if summary["method"] == "hold":
+        print("no task under !Hold: both agents hold home (a scene check)")
+    elif result.success:
         print(f"task done: {summary['cubes_in_box']} cubes in the box, T = {summary['T']:.2f} s")
     else:
         print(summary["failure"])
