@@ -1,0 +1,179 @@
+"""The human's phase from observed hand positions: idle, reach, grasp, transport, release, retreat.
+
+Causal, one 30 Hz mocap frame at a time (NaN frames, dropouts, are skipped), as the paper
+segments the observed hand by speed and position:
+
+* **Movement starts** (idle -> reach, grasp -> transport, release -> retreat) are the onsets of
+  :class:`~systems.reach_onset.ReachOnsetDetector`, back-dated to the fitted start of motion.
+  Leaving a grasp, motion heading more towards the box than towards home is a transport, else a
+  retreat without the cube.
+* **Movement ends** come from speed and position: the hand slower than ``slow_speed`` (over the
+  last ``speed_frames`` valid frames) and low, within ``grasp_height_tol`` of the grasp height,
+  ends a reach (grasp) away from home; slow within ``release_radius`` of the box's release point ends a
+  transport (release); slow within ``home_radius`` of home ends a retreat (idle). The start of
+  the new phase is the detection time less ``end_lead`` (the speed window's lag), at most as far
+  back as the last frame the hand was still fast.
+
+The state is one float vector (:meth:`PhaseSegmenterCore.initial_state`; the onset detector's
+state is its tail), so :class:`PhaseSegmenter` keeps it in its Context.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.packing_task import GRASP, IDLE, REACH, RELEASE, RETREAT, TRANSPORT
+from systems.reach_onset import STATE_SIZE as ONSET_STATE_SIZE
+from systems.reach_onset import OnsetParams, ReachOnsetDetector
+
+_K = 6  # valid frames kept for the speed
+# state layout
+_PHASE, _START, _FRAME, _N, _FAST = 0, 1, 2, 3, 4
+_HF = slice(5, 5 + _K)
+_HP = slice(5 + _K, 5 + 4 * _K)
+_ONSET = 5 + 4 * _K
+STATE_SIZE = _ONSET + ONSET_STATE_SIZE
+
+
+@dc.dataclass(frozen=True)
+class SegmenterParams:
+    """Thresholds of the segmenter (SI units)."""
+
+    rate: float = 30.0  # Hz
+    speed_frames: int = 4  # the speed is taken over this many frames back
+    slow_speed: float = 0.06  # m/s: below it a movement has ended
+    grasp_height_tol: float = 0.05  # m above the grasp height
+    release_radius: float = 0.10  # m from the release point
+    home_radius: float = 0.10  # m from home
+    end_lead: float = 0.0  # s subtracted from the end detection time
+
+
+class PhaseSegmenterCore:
+    """Pure step function over a float state vector (see module doc)."""
+
+    def __init__(
+        self,
+        home,
+        release_point,
+        grasp_height: float,
+        params: SegmenterParams | None = None,
+        onset: OnsetParams | None = None,
+    ):
+        self.home = np.asarray(home, dtype=float).reshape(3)
+        self.release_point = np.asarray(release_point, dtype=float).reshape(3)
+        self.grasp_height = float(grasp_height)
+        self.params = params or SegmenterParams()
+        self.detector = ReachOnsetDetector(onset or OnsetParams(rate=self.params.rate))
+
+    def initial_state(self, phase: int = IDLE, phase_start: float = 0.0) -> np.ndarray:
+        s = np.zeros(STATE_SIZE)
+        s[_PHASE], s[_START], s[_FAST] = phase, phase_start, -1.0
+        s[_ONSET:] = self.detector.initial_state()
+        return s
+
+    @staticmethod
+    def phase(state) -> int:
+        return int(state[_PHASE])
+
+    @staticmethod
+    def phase_start(state) -> float:
+        return float(state[_START])
+
+    def step(self, state, point) -> np.ndarray:
+        """Feeds the next frame's hand position (NaN: dropout); returns the new state."""
+        p = self.params
+        s = np.array(state, dtype=float)
+        frame = int(s[_FRAME])
+        s[_FRAME] = frame + 1
+        point = np.asarray(point, dtype=float).reshape(3)
+        onset_state, onset = self.detector.step(s[_ONSET:], frame, point)
+        s[_ONSET:] = onset_state
+        if not np.all(np.isfinite(point)):
+            return s
+        n = int(s[_N])
+        frames, points = s[_HF].copy(), s[_HP].reshape(_K, 3).copy()
+        if n == _K:
+            frames[:-1], points[:-1] = frames[1:].copy(), points[1:].copy()
+            n -= 1
+        frames[n], points[n] = frame, point
+        n += 1
+        s[_N], s[_HF], s[_HP] = n, frames, points.ravel()
+        phase = int(s[_PHASE])
+        if onset is not None and phase in (IDLE, GRASP, RELEASE):
+            if phase == GRASP:
+                nxt = TRANSPORT if self._towards_box(onset.start, point) else RETREAT
+            else:
+                nxt = REACH if phase == IDLE else RETREAT
+            s[_PHASE], s[_START] = nxt, onset.time_frames / p.rate
+            return s
+        if n < 2:
+            return s
+        back = min(int(np.searchsorted(frames[:n], frame - p.speed_frames)), n - 2)
+        dt = (frame - frames[back]) / p.rate
+        if np.linalg.norm(point - points[back]) >= p.slow_speed * dt:
+            s[_FAST] = frame
+            return s
+        away = np.linalg.norm(point - self.home) >= p.home_radius
+        ends = {
+            REACH: (away and point[2] < self.grasp_height + p.grasp_height_tol, GRASP),
+            TRANSPORT: (np.linalg.norm(point - self.release_point) < p.release_radius, RELEASE),
+            RETREAT: (np.linalg.norm(point - self.home) < p.home_radius, IDLE),
+        }
+        if phase in ends and ends[phase][0]:
+            start = max(frame / p.rate - p.end_lead, s[_FAST] / p.rate)
+            s[_PHASE], s[_START] = ends[phase][1], start
+        return s
+
+    def _towards_box(self, start, point) -> bool:
+        """Whether motion from ``start`` to ``point`` heads for the box rather than home."""
+        d = point - start
+        cos = [
+            d @ (g - start) / max(np.linalg.norm(g - start), 1e-9)
+            for g in (self.release_point, self.home)
+        ]
+        return cos[0] >= cos[1]
+
+    def run(self, points, state=None) -> tuple[np.ndarray, np.ndarray]:
+        """(phase per frame, phase start per frame) of a ``(T, 3)`` sequence of frames."""
+        s = self.initial_state() if state is None else state
+        phases, starts = [], []
+        for point in np.asarray(points, dtype=float):
+            s = self.step(s, point)
+            phases.append(self.phase(s))
+            starts.append(self.phase_start(s))
+        return np.array(phases, dtype=int), np.array(starts)
+
+
+class PhaseSegmenter(LeafSystem):
+    """The segmenter at the mocap rate: input ``hand_position`` (3, NaN for a dropout); outputs
+    ``phase`` (1, the codes of :mod:`systems.packing_task`) and ``phase_start`` (1, s).
+
+    Frame ``k`` is the sample at ``t = k / rate``; phase starts are in simulated seconds."""
+
+    def __init__(self, core: PhaseSegmenterCore):
+        super().__init__()
+        self._core = core
+        period = 1.0 / core.params.rate
+        self._state = self.DeclareDiscreteState(core.initial_state())
+        self._hand = self.DeclareVectorInputPort("hand_position", 3)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        self.DeclareVectorOutputPort(
+            "phase", 1, self._calc_phase, prerequisites_of_calc={self.xd_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "phase_start", 1, self._calc_start, prerequisites_of_calc={self.xd_ticket()}
+        )
+
+    def _update(self, context, discrete_state):
+        s = context.get_discrete_state(self._state).get_value()
+        point = self._hand.Eval(context)
+        discrete_state.get_mutable_vector(self._state).set_value(self._core.step(s, point))
+
+    def _calc_phase(self, context, output: BasicVector):
+        output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_PHASE))
+
+    def _calc_start(self, context, output: BasicVector):
+        output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_START))
