@@ -1,0 +1,162 @@
+"""Perception as LeafSystems: the models of :mod:`systems.perception` sampled at a fixed rate.
+
+Each system samples its input every ``1 / rate`` s (first sample at t = 0) and holds the
+measurement in its discrete state, so its output is a zero-order hold of the last frame, and
+before the first update NaN (nothing measured yet). The draws of frame ``k`` come from
+``numpy.random.default_rng([seed, stream, k])``, so a run is reproducible, two Contexts agree
+and re-initialising repeats it; the only changing state (frame counter, a dropout in progress,
+the held measurement) lives in the Context.
+
+* :class:`MocapHand`: ``hand_position`` (3) in, ``hand_position_measured`` (3, NaN during a
+  dropout) out; 1 mm per-axis noise; a dropout starts at a frame with probability
+  ``dropout_rate`` and lasts a geometric number of frames, as :func:`perception.observe_hand`.
+* :class:`GazeTracker`: ``eye`` (3), ``fixation_point`` (3), ``fixation_id`` (1) in,
+  ``gaze_ray`` (6: origin, unit direction) out; the per-fixation bias is drawn from
+  ``[seed, stream, fixation_id]``, so it is constant over a fixation; per-frame noise on top.
+* :class:`ObjectDetector`: ``object_positions`` (3 m) in, ``object_positions_measured`` (3 m)
+  and ``confidence`` (m) out.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems.perception import (
+    GazeParams,
+    MocapParams,
+    ObjectParams,
+    detect_objects,
+    gaze_rays,
+    observe_hand,
+)
+
+_MOCAP, _GAZE, _GAZE_BIAS, _OBJECTS = 11, 12, 13, 14  # rng streams
+
+
+class MocapCore:
+    """One mocap frame: ``step(state, frame, hand) -> (state, measurement)``; state =
+    [frames of dropout still to come]."""
+
+    def __init__(self, seed: int = 0, params: MocapParams | None = None):
+        self.seed, self.params = int(seed), params or MocapParams()
+        self._noise = MocapParams(rate=self.params.rate, noise=self.params.noise, dropout_rate=0.0)
+
+    def step(self, state, frame: int, hand) -> tuple[np.ndarray, np.ndarray]:
+        p = self.params
+        rng = np.random.default_rng([self.seed, _MOCAP, int(frame)])
+        obs = observe_hand(rng, hand, self._noise)[0]
+        remaining = float(state[0])
+        if rng.random() < p.dropout_rate:
+            remaining = max(remaining, float(rng.geometric(1.0 / max(p.dropout_mean_frames, 1.0))))
+        if remaining > 0:
+            return np.array([remaining - 1.0]), np.full(3, np.nan)
+        return np.array([0.0]), obs
+
+
+class _Sampled(LeafSystem):
+    """A periodic sampler: state [frame, core state..., measurement...]."""
+
+    def _declare(self, rate: float, core_size: int, measurement_size: int):
+        self._rate, self._core_size = rate, core_size
+        x0 = np.concatenate([[0.0], np.zeros(core_size), np.full(measurement_size, np.nan)])
+        self._xd = self.DeclareDiscreteState(x0)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / rate, 0.0, self._update)
+
+    def _measurement(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._xd).get_value()[1 + self._core_size :]
+
+    def _output(self, lo: int, hi: int):
+        def calc(context, output: BasicVector):
+            output.SetFromVector(self._measurement(context)[lo:hi])
+
+        return calc
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state(self._xd).get_value()
+        frame = int(x[0])
+        core_state, measurement = self._sample(context, frame, x[1 : 1 + self._core_size])
+        new = np.concatenate([[frame + 1.0], core_state, measurement])
+        discrete_state.get_mutable_vector(self._xd).set_value(new)
+
+
+class MocapHand(_Sampled):
+    """Mocap of the hand (see module doc)."""
+
+    def __init__(self, seed: int = 0, params: MocapParams | None = None):
+        super().__init__()
+        self._core = MocapCore(seed, params)
+        self._hand = self.DeclareVectorInputPort("hand_position", 3)
+        self._declare(self._core.params.rate, 1, 3)
+        self.DeclareVectorOutputPort(
+            "hand_position_measured", 3, self._output(0, 3), {self.xd_ticket()}
+        )
+
+    def _sample(self, context, frame, core_state):
+        return self._core.step(core_state, frame, self._hand.Eval(context))
+
+
+def gaze_ray(seed: int, frame: int, eye, point, fixation_id: int, params: GazeParams | None = None):
+    """The gaze ray (6,) of one frame: the fixation's bias (drawn from its id), then frame noise."""
+    p = params or GazeParams()
+    eye = np.asarray(eye, dtype=float).reshape(1, 3)
+    point = np.asarray(point, dtype=float).reshape(1, 3)
+    bias_rng = np.random.default_rng([int(seed), _GAZE_BIAS, int(fixation_id)])
+    biased = gaze_rays(bias_rng, eye, point, [0], GazeParams(bias=p.bias, noise=0.0))
+    noise_rng = np.random.default_rng([int(seed), _GAZE, int(frame)])
+    aim = eye + biased[:, 3:]
+    return gaze_rays(noise_rng, eye, aim, [0], GazeParams(bias=(0.0, 0.0), noise=p.noise))[0]
+
+
+class GazeTracker(_Sampled):
+    """The eye tracker (see module doc)."""
+
+    def __init__(self, seed: int = 0, rate: float = 30.0, params: GazeParams | None = None):
+        super().__init__()
+        self._seed, self._params = int(seed), params or GazeParams()
+        self._eye = self.DeclareVectorInputPort("eye", 3)
+        self._point = self.DeclareVectorInputPort("fixation_point", 3)
+        self._id = self.DeclareVectorInputPort("fixation_id", 1)
+        self._declare(rate, 0, 6)
+        self.DeclareVectorOutputPort("gaze_ray", 6, self._output(0, 6), {self.xd_ticket()})
+
+    def _sample(self, context, frame, core_state):
+        ray = gaze_ray(
+            self._seed,
+            frame,
+            self._eye.Eval(context),
+            self._point.Eval(context),
+            int(round(self._id.Eval(context)[0])),
+            self._params,
+        )
+        return core_state, ray
+
+
+def detect_frame(seed: int, frame: int, positions, params: ObjectParams | None = None):
+    """(measured positions (m, 3), confidences (m,)) of one frame of true centres (m, 3)."""
+    return detect_objects(
+        np.random.default_rng([int(seed), _OBJECTS, int(frame)]), positions, params
+    )
+
+
+class ObjectDetector(_Sampled):
+    """Object pose estimation of ``count`` cubes (see module doc)."""
+
+    def __init__(
+        self, count: int, seed: int = 0, rate: float = 30.0, params: ObjectParams | None = None
+    ):
+        super().__init__()
+        self._seed, self._count, self._params = int(seed), int(count), params or ObjectParams()
+        m = self._count
+        self._positions = self.DeclareVectorInputPort("object_positions", 3 * m)
+        self._declare(rate, 0, 4 * m)
+        self.DeclareVectorOutputPort(
+            "object_positions_measured", 3 * m, self._output(0, 3 * m), {self.xd_ticket()}
+        )
+        self.DeclareVectorOutputPort(
+            "confidence", m, self._output(3 * m, 4 * m), {self.xd_ticket()}
+        )
+
+    def _sample(self, context, frame, core_state):
+        pos, conf = detect_frame(self._seed, frame, self._positions.Eval(context), self._params)
+        return core_state, np.concatenate([pos.ravel(), conf])
