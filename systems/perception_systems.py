@@ -57,7 +57,8 @@ class MocapCore:
 class _Sampled(LeafSystem):
     """A periodic sampler: state [frame, core state..., measurement...]."""
 
-    def _declare(self, rate: float, core_size: int, measurement_size: int):
+    def __init__(self, rate: float, core_size: int, measurement_size: int):
+        super().__init__()
         self._rate, self._core_size = rate, core_size
         x0 = np.concatenate([[0.0], np.zeros(core_size), np.full(measurement_size, np.nan)])
         self._xd = self.DeclareDiscreteState(x0)
@@ -84,10 +85,10 @@ class MocapHand(_Sampled):
     """Mocap of the hand (see module doc)."""
 
     def __init__(self, seed: int = 0, params: MocapParams | None = None):
-        super().__init__()
-        self._core = MocapCore(seed, params)
+        core = MocapCore(seed, params)
+        super().__init__(core.params.rate, 1, 3)
+        self._core = core
         self._hand = self.DeclareVectorInputPort("hand_position", 3)
-        self._declare(self._core.params.rate, 1, 3)
         self.DeclareVectorOutputPort(
             "hand_position_measured", 3, self._output(0, 3), {self.xd_ticket()}
         )
@@ -112,12 +113,11 @@ class GazeTracker(_Sampled):
     """The eye tracker (see module doc)."""
 
     def __init__(self, seed: int = 0, rate: float = 30.0, params: GazeParams | None = None):
-        super().__init__()
+        super().__init__(rate, 0, 6)
         self._seed, self._params = int(seed), params or GazeParams()
         self._eye = self.DeclareVectorInputPort("eye", 3)
         self._point = self.DeclareVectorInputPort("fixation_point", 3)
         self._id = self.DeclareVectorInputPort("fixation_id", 1)
-        self._declare(rate, 0, 6)
         self.DeclareVectorOutputPort("gaze_ray", 6, self._output(0, 6), {self.xd_ticket()})
 
     def _sample(self, context, frame, core_state):
@@ -145,11 +145,10 @@ class ObjectDetector(_Sampled):
     def __init__(
         self, count: int, seed: int = 0, rate: float = 30.0, params: ObjectParams | None = None
     ):
-        super().__init__()
+        super().__init__(rate, 0, 4 * int(count))
         self._seed, self._count, self._params = int(seed), int(count), params or ObjectParams()
         m = self._count
         self._positions = self.DeclareVectorInputPort("object_positions", 3 * m)
-        self._declare(rate, 0, 4 * m)
         self.DeclareVectorOutputPort(
             "object_positions_measured", 3 * m, self._output(0, 3 * m), {self.xd_ticket()}
         )
