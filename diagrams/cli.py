@@ -182,62 +182,64 @@ def _predict(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="hrc", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    sim = sub.add_parser("simulate", help="simulate a scenario YAML file")
-    sim.add_argument("scenario", help="scenario YAML file, e.g. scenarios/default.yaml")
-    sim.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    sim.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
-    sim.add_argument("--html", help="write a self-contained Meshcat replay to this file")
-    sim.add_argument("--out", help="directory for summary.json")
-    sim.add_argument(
+    # Options several commands share, declared once.
+    quiet = argparse.ArgumentParser(add_help=False)
+    quiet.add_argument("--quiet", action="store_true", help="no progress bar")
+    overrides = argparse.ArgumentParser(add_help=False)
+    overrides.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
         help="override a scenario field, e.g. --set human.height=1.62",
     )
-    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    scenario = argparse.ArgumentParser(add_help=False, parents=[overrides])
+    scenario.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
+    sim = sub.add_parser(
+        "simulate", help="simulate a scenario YAML file", parents=[overrides, quiet]
+    )
+    sim.add_argument("scenario", help="scenario YAML file, e.g. scenarios/default.yaml")
+    sim.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
+    sim.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
+    sim.add_argument("--html", help="write a self-contained Meshcat replay to this file")
+    sim.add_argument("--out", help="directory for summary.json")
     sim.set_defaults(func=_simulate)
-    ds = sub.add_parser("dataset", help="generate the generator's reach dataset (resumable)")
+    ds = sub.add_parser(
+        "dataset",
+        help="generate the generator's reach dataset (resumable)",
+        parents=[scenario, quiet],
+    )
     ds.add_argument("--n", type=int, default=10_000, help="reaches to generate")
     ds.add_argument("--workers", type=int, default=2, help="parallel worker processes")
     ds.add_argument("--out", default="data/reaches.npz", help="output .npz (chunks beside it)")
-    ds.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
     ds.add_argument("--seed", type=int, default=0, help="seed of every draw")
     ds.add_argument("--chunk-size", type=int, default=200, help="reaches per saved chunk")
-    ds.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a field"
-    )
-    ds.add_argument("--quiet", action="store_true", help="no progress bar")
     ds.set_defaults(func=_dataset)
-    tr = sub.add_parser("train-surrogate", help="train the reach surrogate on a dataset")
+    tr = sub.add_parser(
+        "train-surrogate", help="train the reach surrogate on a dataset", parents=[quiet]
+    )
     tr.add_argument("--data", default="data/reaches.npz", help="dataset .npz from hrc dataset")
     tr.add_argument("--out", default="models/surrogate", help="folder for weights and card")
     tr.add_argument("--epochs", type=int, default=None, help="training epochs")
     tr.add_argument("--seed", type=int, default=0, help="seed of the split and the training")
-    tr.add_argument("--quiet", action="store_true", help="no progress bar")
     tr.set_defaults(func=_train_surrogate)
     ev = sub.add_parser(
-        "evaluate-intent", help="prediction accuracy against the fraction of the reach observed"
+        "evaluate-intent",
+        help="prediction accuracy against the fraction of the reach observed",
+        parents=[scenario, quiet],
     )
     ev.add_argument("--layouts", type=int, default=50, help="seeded 16-cube layouts")
     ev.add_argument("--out", default="results/intent", help="folder for accuracy.csv and .png")
-    ev.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
     ev.add_argument("--seed-offset", type=int, default=10_000, help="layout i uses seed offset + i")
     ev.add_argument("--workers", type=int, default=2, help="parallel worker processes")
-    ev.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a field"
-    )
-    ev.add_argument("--quiet", action="store_true", help="no progress bar")
     ev.set_defaults(func=_evaluate_intent)
-    pr = sub.add_parser("predict", help="reach-target probabilities for recorded data")
+    pr = sub.add_parser(
+        "predict", help="reach-target probabilities for recorded data", parents=[scenario]
+    )
     pr.add_argument("--trajectory", required=True, help="reach.csv: t,x,y,z[,reach] at 30 Hz")
     pr.add_argument("--objects", required=True, help="cubes.csv: name,x,y,z")
     pr.add_argument("--gaze", help="gaze.csv: t,ox,oy,oz,dx,dy,dz[,reach]")
     pr.add_argument("--out", default="probs.csv", help="output CSV, one row per frame")
-    pr.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
-    pr.add_argument(
-        "--set", action="append", default=[], metavar="KEY=VALUE", help="override a field"
-    )
     pr.set_defaults(func=_predict)
     return parser
 
