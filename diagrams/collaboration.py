@@ -35,9 +35,9 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams import human_model, scene_models, ur5e_model
+from diagrams import human_model, human_side, scene_models, ur5e_model
 from diagrams.layout import cube_layout, human_base_pose, robot_base_pose
-from diagrams.scenario import Scenario, Scripted, SoloRobot
+from diagrams.scenario import Scenario, Scripted, SoloHuman, SoloRobot
 from systems import packing_task
 from systems.attachment import SpatialForceAttachment, apply_collision_policy
 from systems.cube_poses import CubePoses
@@ -80,6 +80,9 @@ class CollaborationDiagram:
     visualizer: MeshcatVisualizer | None
     logger: TaskLogger | None = None
     controller: Ur5eDifferentialIk | None = None  # the robot's, where the method has one
+    human: human_side.HumanHandles | None = None  # the simulated person, where the method has one
+    perception: human_side.PerceptionPorts | None = None
+    segmenter: object | None = None  # the PhaseSegmenter on the mocap stream
 
 
 def add_scene(builder: DiagramBuilder, scenario: Scenario) -> SceneHandles:
@@ -310,6 +313,21 @@ def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
     return statuses, controller
 
 
+def solo_human(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
+    """The ``SoloHuman`` method: the simulated person packs every cube; the robot holds home.
+
+    Returns the agents' status output ports and the person's handles."""
+    plant = handles.plant
+    _hold_posture(builder, plant, handles.ur5e, scenario.robot.home_posture)
+    release = builder.AddSystem(ConstantVectorSource([-1.0]))
+    builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("robot"))
+    robot_status = _idle_status(builder)
+    human = human_side.add_simulated_human(
+        builder, handles, scenario, attachment, robot_status, cube_poses_port(builder, handles)
+    )
+    return {"robot": robot_status, "human": human.status}, human
+
+
 def add_task_logger(
     builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment, statuses
 ):
@@ -367,13 +385,21 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
     builder = DiagramBuilder()
     handles = add_scene(builder, scenario)
     attachment = add_attachment(builder, handles, scenario)
-    controller = None
-    if isinstance(scenario.supervisor.method, Scripted):
+    controller = human = perception = segmenter = None
+    method = scenario.supervisor.method
+    if isinstance(method, Scripted):
         statuses = replay_script(builder, handles, scenario, attachment)
-    elif isinstance(scenario.supervisor.method, SoloRobot):
+    elif isinstance(method, SoloRobot):
         statuses, controller = solo_robot(builder, handles, scenario, attachment)
+    elif isinstance(method, SoloHuman):
+        statuses, human = solo_human(builder, handles, scenario, attachment)
     else:
         statuses = hold_home(builder, handles, scenario, attachment)
+    if human is not None:
+        perception = human_side.add_perception(
+            builder, handles, scenario, human.human, cube_poses_port(builder, handles)
+        )
+        segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
     logger = add_task_logger(builder, handles, scenario, attachment, statuses)
     visualizer = None
     if meshcat is not None:
@@ -390,6 +416,9 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
         visualizer,
         logger,
         controller,
+        human,
+        perception,
+        segmenter,
     )
 
 

@@ -95,6 +95,17 @@ class HumanConfig:
     home_posture: list[float] = dc.field(
         default_factory=lambda: list(human_model.HOME_POSTURE), metadata=_shape(9)
     )
+    # The simulated person's task behaviour (systems/simulated_human.py), calibrated so that
+    # alone it packs 16 cubes in the paper's 57 s (benchmarks/bench_solo_human.py).
+    # Gaze fixates the next cube this long (s, uniform range) before the hand moves.
+    gaze_lead: list[float] = dc.field(default_factory=lambda: [0.4, 0.7], metadata=_shape(2))
+    # The hand closing on a cube and opening above the box, s.
+    grasp_dwell: float = 0.15
+    release_dwell: float = 0.10
+    # Never commit to a cube the robot's tool is this close to, m (it waits instead).
+    robot_clearance: float = 0.20
+    # Preference for near cubes: choice weight exp(-distance / choice_scale), m.
+    choice_scale: float = 0.10
 
 
 @dc.dataclass
@@ -199,8 +210,14 @@ class SoloRobot:
     max_attempts: int = 3
 
 
-# The supervisor's methods; later issues add the task methods to this union.
-SupervisorMethod = typing.Union[Hold, Scripted, SoloRobot]  # noqa: UP007 (Drake's YAML needs typing.Union)
+@dc.dataclass
+class SoloHuman:
+    """The person packs every cube into the box by itself; the robot stays home (the paper's
+    "solo human" baseline)."""
+
+
+# The supervisor's methods (a tagged union: ``method: !SoloHuman {}``).
+SupervisorMethod = typing.Union[Hold, Scripted, SoloRobot, SoloHuman]  # noqa: UP007 (Drake's YAML needs typing.Union)
 
 
 @dc.dataclass
@@ -518,6 +535,21 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
     )
     _require(
         errors, 1.4 <= h.height <= 2.1, "human.height", f"must be in [1.4, 2.1] m, got {h.height}"
+    )
+    _require(
+        errors,
+        0.0 <= h.gaze_lead[0] <= h.gaze_lead[1] <= 3.0,
+        "human.gaze_lead",
+        f"must be [low, high] with 0 <= low <= high <= 3 s, got {h.gaze_lead}",
+    )
+    for field, value, lo, hi in [
+        ("human.grasp_dwell", h.grasp_dwell, 0.0, 5.0),
+        ("human.release_dwell", h.release_dwell, 0.0, 5.0),
+        ("human.robot_clearance", h.robot_clearance, 0.0, 2.0),
+    ]:
+        _require(errors, lo <= value <= hi, field, f"must be in [{lo}, {hi}], got {value}")
+    _require(
+        errors, h.choice_scale > 0, "human.choice_scale", f"must be positive, got {h.choice_scale}"
     )
     _require(
         errors,

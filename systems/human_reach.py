@@ -30,6 +30,7 @@ holds the start before ``t = 0`` and the endpoint after ``t = D``; its velocity 
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 import math
 
 import numpy as np
@@ -100,6 +101,11 @@ class HumanReach:
             delta + dlift * up + dbow * left,
         )
 
+    @functools.cached_property
+    def _tables(self):
+        """The timing law's and the path's lookup tables, built once per reach."""
+        return _beta_table(self.shape_b), self._arc_table()
+
     def _arc_table(self):
         u = np.linspace(0.0, 1.0, _TABLE_POINTS)
         _, tangent = self.path(u)
@@ -115,8 +121,7 @@ class HumanReach:
         """
         t = np.asarray(times, dtype=float).reshape(-1)
         tau = np.clip(t / self.duration, 0.0, 1.0)
-        table_tau, table_s, table_ds = _beta_table(self.shape_b)
-        table_u, arc = self._arc_table()
+        (table_tau, table_s, table_ds), (table_u, arc) = self._tables
         length = arc[-1]
         s = np.interp(tau, table_tau, table_s) * length
         speed = np.interp(tau, table_tau, table_ds) * length / self.duration

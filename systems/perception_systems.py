@@ -15,9 +15,14 @@ the held measurement) lives in the Context.
   ``[seed, stream, fixation_id]``, so it is constant over a fixation; per-frame noise on top.
 * :class:`ObjectDetector`: ``object_positions`` (3 m) in, ``object_positions_measured`` (3 m)
   and ``confidence`` (m) out.
+* :class:`TorsoTracker`: ``torso_pose`` (3: x, y, yaw of the person's pelvis) in, ``human_pose``
+  (3) out, the proximity prior's "human pose": Gaussian noise of 5 mm per axis and 1 degree
+  (a body tracker's skeleton root).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -31,7 +36,7 @@ from systems.perception import (
     observe_hand,
 )
 
-_MOCAP, _GAZE, _GAZE_BIAS, _OBJECTS = 11, 12, 13, 14  # rng streams
+_MOCAP, _GAZE, _GAZE_BIAS, _OBJECTS, _TORSO = 11, 12, 13, 14, 15  # rng streams
 
 
 class MocapCore:
@@ -159,3 +164,24 @@ class ObjectDetector(_Sampled):
     def _sample(self, context, frame, core_state):
         pos, conf = detect_frame(self._seed, frame, self._positions.Eval(context), self._params)
         return core_state, np.concatenate([pos.ravel(), conf])
+
+
+class TorsoTracker(_Sampled):
+    """The person's pose as a body tracker reports it (see module doc)."""
+
+    def __init__(
+        self,
+        seed: int = 0,
+        rate: float = 30.0,
+        noise: float = 0.005,
+        yaw_noise: float = math.radians(1.0),
+    ):
+        super().__init__(rate, 0, 3)
+        self._seed, self._sigma = int(seed), np.array([noise, noise, yaw_noise])
+        self._pose = self.DeclareVectorInputPort("torso_pose", 3)
+        self.DeclareVectorOutputPort("human_pose", 3, self._output(0, 3), {self.xd_ticket()})
+
+    def _sample(self, context, frame, core_state):
+        rng = np.random.default_rng([self._seed, _TORSO, int(frame)])
+        pose = np.asarray(self._pose.Eval(context), dtype=float)
+        return core_state, pose + self._sigma * rng.standard_normal(3)

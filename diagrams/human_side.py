@@ -1,0 +1,204 @@
+"""Wiring of the person's side of the collaboration Diagram: the simulated human, its arm, and
+what the robot's sensors see of it.
+
+* :func:`add_simulated_human`: :class:`~systems.simulated_human.SimulatedHuman` (the task
+  behaviour) -> :class:`~systems.human_arm_generator.HumanArmGenerator` (eqs. 1-3 with the
+  reference's velocity as feed-forward) -> the plant's PD on the human; its grasp command goes to
+  the shared attachment.
+* :func:`add_perception`: mocap of the hand, the eye tracker's gaze ray, the torso tracker's
+  "human pose" and the object detector's cube positions with confidences, each sampled at the
+  observation rate with its seeded noise (:mod:`systems.perception_systems`). The robot's side
+  uses only these, never the simulated person's ground truth.
+* :func:`segmenter_for`: the phase segmenter for a scenario (home, box and grasp height).
+
+The functions take the builder and the scene handles of :mod:`diagrams.collaboration` and
+return the ports the rest of the wiring needs.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.primitives import MatrixGain, Multiplexer
+
+from diagrams import human_model, layout, scene_models
+from systems import packing_task
+from systems.frame_positions import FramePositions
+from systems.human_arm_generator import HumanArmCore, HumanArmGenerator
+from systems.perception_systems import GazeTracker, MocapHand, ObjectDetector, TorsoTracker
+from systems.phase_segmenter import PhaseSegmenter, PhaseSegmenterCore, SegmenterParams
+from systems.simulated_human import HumanBehaviour, SimulatedHuman, SimulatedHumanCore
+
+#: A transport ends this close to the box's release point (its centre above the rim): the
+#: person lets go above any of the box's slots, up to about 14 cm from the centre.
+RELEASE_RADIUS = 0.17
+
+
+def home_hand_position(scenario) -> np.ndarray:
+    """The hand's home point in world (forward kinematics of the home posture)."""
+    core = HumanArmCore(scenario.human.height)
+    p_B = core.hand_position(np.asarray(scenario.human.home_posture, dtype=float))
+    return layout.human_base_pose(scenario).multiply(p_B)
+
+
+def behaviour_of(scenario) -> HumanBehaviour:
+    """The person's :class:`HumanBehaviour` from the scenario's ``human`` section."""
+    h = scenario.human
+    return HumanBehaviour(
+        gaze_lead=(float(h.gaze_lead[0]), float(h.gaze_lead[1])),
+        grasp_dwell=h.grasp_dwell,
+        release_dwell=h.release_dwell,
+        robot_clearance=h.robot_clearance,
+        choice_scale=h.choice_scale,
+        release_height=float(layout.box_release_point(scenario.scene)[2]),
+    )
+
+
+def simulated_human_core(scenario) -> SimulatedHumanCore:
+    """The person's decision core for ``scenario`` (seeded by the scenario's seed)."""
+    return SimulatedHumanCore(
+        home_hand_position(scenario),
+        packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL),
+        scenario.scene.cube_size,
+        scenario.scene.cube_count,
+        seed=scenario.seed,
+        behaviour=behaviour_of(scenario),
+    )
+
+
+@dc.dataclass
+class HumanHandles:
+    """The person's systems and the ports other wiring reads."""
+
+    human: SimulatedHuman
+    generator: HumanArmGenerator
+    status: object  # output port: the agent status (ground truth, for the logger only)
+    committed_cube: object  # output port (ground truth, for the logger only)
+
+
+def frame_positions(builder, plant, frames, name: str) -> FramePositions:
+    """A :class:`FramePositions` of ``frames`` fed by the plant's body poses."""
+    system = builder.AddNamedSystem(name, FramePositions(frames))
+    builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+    return system
+
+
+def add_simulated_human(builder, handles, scenario, attachment, robot_status, cube_poses):
+    """The person, its arm generator and their connections; returns :class:`HumanHandles`.
+
+    ``robot_status`` and ``cube_poses`` are output ports (the robot's agent status, the cubes'
+    true poses: the person sees the scene as it is)."""
+    plant = handles.plant
+    tool = frame_positions(
+        builder, plant, [plant.GetFrameByName("tcp", handles.gripper)], "robot_tool_position"
+    )
+    human = builder.AddNamedSystem(
+        "simulated_human",
+        SimulatedHuman(simulated_human_core(scenario), scenario.robot.control_period),
+    )
+    generator = builder.AddNamedSystem(
+        "human_arm_generator",
+        HumanArmGenerator(scenario.human.height, X_W_base=layout.human_base_pose(scenario)),
+    )
+    builder.Connect(robot_status, human.GetInputPort("robot_status"))
+    builder.Connect(cube_poses, human.GetInputPort("cube_poses"))
+    builder.Connect(
+        attachment.get_attached_output_port("human"), human.GetInputPort("human_attached")
+    )
+    builder.Connect(tool.GetOutputPort("positions"), human.GetInputPort("robot_tool_position"))
+    builder.Connect(human.GetOutputPort("hand_reference"), generator.GetInputPort("hand_reference"))
+    builder.Connect(
+        human.GetOutputPort("hand_reference_velocity"),
+        generator.GetInputPort("hand_reference_velocity"),
+    )
+    builder.Connect(plant.get_state_output_port(handles.human), generator.GetInputPort("arm_state"))
+    builder.Connect(
+        generator.GetOutputPort("desired_state"), plant.get_desired_state_input_port(handles.human)
+    )
+    builder.Connect(human.GetOutputPort("grasp_command"), attachment.get_grasp_input_port("human"))
+    return HumanHandles(
+        human, generator, human.GetOutputPort("status"), human.GetOutputPort("committed_cube")
+    )
+
+
+@dc.dataclass
+class PerceptionPorts:
+    """The robot's measurements of the person and the cubes (output ports)."""
+
+    hand_position: object  # (3) mocap, NaN during a dropout
+    gaze_ray: object  # (6) origin, unit direction
+    human_pose: object  # (3) x, y, yaw of the person's torso
+    object_positions: object  # (3 N) measured cube centres
+    object_confidence: object  # (N)
+
+
+def add_perception(builder, handles, scenario, human: SimulatedHuman, cube_poses):
+    """The sensors (seeded by the scenario's seed) on the plant and the person's gaze."""
+    plant, rate, seed = handles.plant, scenario.estimator.observation_rate_hz, scenario.seed
+    person = handles.human
+    points = frame_positions(
+        builder,
+        plant,
+        [
+            plant.GetFrameByName(human_model.HAND_FRAME, person),
+            plant.GetFrameByName(human_model.GAZE_FRAME, person),
+            plant.GetFrameByName("pelvis", person),
+        ],
+        "human_frames",
+    )
+    mux = builder.AddNamedSystem("human_frames_mux", Multiplexer([9, 3]))
+    builder.Connect(points.GetOutputPort("positions"), mux.get_input_port(0))
+    builder.Connect(points.GetOutputPort("headings"), mux.get_input_port(1))
+
+    def select(rows, name):
+        gain = np.zeros((len(rows), 12))
+        gain[np.arange(len(rows)), rows] = 1.0
+        system = builder.AddNamedSystem(name, MatrixGain(gain))
+        builder.Connect(mux.get_output_port(), system.get_input_port())
+        return system.get_output_port()
+
+    mocap = builder.AddNamedSystem("mocap", MocapHand(seed))
+    builder.Connect(select([0, 1, 2], "hand_point"), mocap.GetInputPort("hand_position"))
+    gaze = builder.AddNamedSystem("gaze_tracker", GazeTracker(seed, rate))
+    builder.Connect(select([3, 4, 5], "eye_point"), gaze.GetInputPort("eye"))
+    builder.Connect(human.GetOutputPort("fixation_point"), gaze.GetInputPort("fixation_point"))
+    builder.Connect(human.GetOutputPort("fixation_id"), gaze.GetInputPort("fixation_id"))
+    torso = builder.AddNamedSystem("torso_tracker", TorsoTracker(seed, rate))
+    builder.Connect(select([6, 7, 11], "torso_pose"), torso.GetInputPort("torso_pose"))
+    n = len(handles.cube_bodies)
+    cube_xyz = np.zeros((3 * n, 4 * n))
+    for i in range(n):
+        cube_xyz[3 * i : 3 * i + 3, 4 * i : 4 * i + 3] = np.eye(3)
+    positions = builder.AddNamedSystem("cube_positions", MatrixGain(cube_xyz))
+    builder.Connect(cube_poses, positions.get_input_port())
+    detector = builder.AddNamedSystem("object_detector", ObjectDetector(n, seed, rate))
+    builder.Connect(positions.get_output_port(), detector.GetInputPort("object_positions"))
+    return PerceptionPorts(
+        mocap.GetOutputPort("hand_position_measured"),
+        gaze.GetOutputPort("gaze_ray"),
+        torso.GetOutputPort("human_pose"),
+        detector.GetOutputPort("object_positions_measured"),
+        detector.GetOutputPort("confidence"),
+    )
+
+
+def segmenter_for(scenario, params: SegmenterParams | None = None) -> PhaseSegmenterCore:
+    """The phase segmenter of ``scenario``'s person: home hand point, box release point, grasp
+    height (the cube centre's)."""
+    p = params or SegmenterParams(
+        rate=scenario.estimator.observation_rate_hz, release_radius=RELEASE_RADIUS
+    )
+    return PhaseSegmenterCore(
+        home_hand_position(scenario),
+        layout.box_release_point(scenario.scene),
+        scenario.scene.cube_size / 2,
+        p,
+    )
+
+
+def add_segmenter(builder, scenario, hand_position) -> PhaseSegmenter:
+    """The phase segmenter on the mocap stream ``hand_position``."""
+    system = builder.AddNamedSystem("phase_segmenter", PhaseSegmenter(segmenter_for(scenario)))
+    builder.Connect(hand_position, system.GetInputPort("hand_position"))
+    return system

@@ -1,0 +1,413 @@
+"""The simulated person: which cube next, where the gaze goes, and the hand's reference.
+
+The person packs cubes into the shared box by its own seeded policy, reacting to what the robot
+does (its status and tool), and is *not* the estimator's model (``DESIGN.md``):
+
+* **Choice.** Idle at home, it picks a cube on the table with probability proportional to
+  ``exp(-d / choice_scale)`` (``d`` the cube's horizontal distance from the hand's home; people
+  take near cubes first), among the cubes it may take: not in the box, resting on the table, not
+  held by the robot, not the robot's current reach target, and with the robot's tool farther than
+  ``robot_clearance`` (facts.md: it never commits to such a cube; it waits instead).
+* **Gaze and commitment.** It fixates the chosen cube for ``gaze_lead`` s (drawn per cube,
+  facts.md: about 0.5 s) with the hand still, and commits to it when the fixation starts.
+* **Motion.** Reach, transport and retreat each follow one seeded trial of
+  :func:`systems.human_reach.draw_reach` (the human-like family): reach to the cube's centre,
+  transport to a point above a free box slot (the slots nearest the person first; the robot
+  fills from its own side), retreat to the hand's home point. The hand reference and its
+  velocity are outputs; :class:`~systems.human_arm_generator.HumanArmGenerator` tracks them.
+* **Grasp and release** go through the shared attachment: the grasp command names the cube at
+  the end of the reach; the grasp phase lasts at least ``grasp_dwell`` and until the attachment
+  holds the cube (otherwise the reach is retried ``max_attempts`` times, then the cube is given
+  up); the cube is let go above the box, the release lasting ``release_dwell``. Gaze leaves the
+  cube for the box as the grasp closes (Johansson et al. 2001).
+* **The box.** Holding a cube, it waits (still in the grasp phase, ``waiting`` = 1) while the
+  robot occupies the box: the robot transporting or releasing, or its tool inside the box zone.
+* **Conflicts.** If the robot goes for (reaches or grasps) the cube the person committed to, the
+  person re-targets at once (a new fixation and, mid-reach, a new reach from where the hand's
+  reference is) and counts a re-target.
+
+The ground-truth phase (``status``, the agent status of :mod:`systems.packing_task`) is exact:
+gaze fixation happens in the idle phase, a wait at the box in the grasp phase. Every random draw
+comes from ``numpy.random.default_rng([seed, stream, k])`` with a counter ``k`` kept in the
+state, so runs are reproducible and two Contexts never share draws. The numerical core is
+:class:`SimulatedHumanCore` (a step function over one float vector).
+
+.. pydrake_system::
+    name: SimulatedHuman
+    input_ports:
+    - robot_status          (6)
+    - cube_poses            (4 N: true [x, y, z, yaw] per cube)
+    - human_attached        (1: the cube the attachment holds for the hand, or -1)
+    - robot_tool_position   (3: the gripper's tcp, world)
+    output_ports:
+    - hand_reference           (3)
+    - hand_reference_velocity  (3)
+    - grasp_command            (1)
+    - fixation_point           (3)
+    - fixation_id              (1)
+    - committed_cube           (1)
+    - status                   (6)
+    - retargets                (1)
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import functools
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from systems import packing_task as task
+from systems.human_reach import HumanReach, HumanReachParams, draw_reach
+
+# Modes (finer than the phases).
+M_IDLE, M_FIXATE, M_REACH, M_GRASP, M_TRANSPORT, M_RELEASE, M_RETREAT = range(7)
+MODE_NAMES = ("idle", "fixate", "reach", "grasp", "transport", "release", "retreat")
+MODE_PHASE = (task.IDLE, task.IDLE, task.REACH, task.GRASP, task.TRANSPORT, task.RELEASE,
+              task.RETREAT)  # fmt: skip
+
+_CHOICE, _REACH, _LEAD = 21, 22, 23  # rng streams
+# State layout.
+(_MODE, _MODE_START, _PHASE_START, _CUBE, _GRASP_CMD, _HELD, _FIX_ID, _FIX_X, _FIX_Y, _FIX_Z,
+ _DRAWS, _RETARGETS, _ATTEMPTS, _LEAD_TIME, _WAITING, _SLOT_X, _SLOT_Y, _SLOT_Z) = range(18)  # fmt: skip
+_SEG = 18  # start (3), aim (3), endpoint (3), duration, peak, lift, bow, t0
+_SEG_SIZE = 14
+_GIVEN_UP = _SEG + _SEG_SIZE  # one flag per cube
+
+
+@dc.dataclass(frozen=True)
+class HumanBehaviour:
+    """The person's task behaviour (SI units); the reach family is ``reach``."""
+
+    gaze_lead: tuple[float, float] = (0.4, 0.7)  # s, uniform: fixation before the hand moves
+    grasp_dwell: float = 0.15  # s: the hand closing on the cube
+    release_dwell: float = 0.10  # s: the hand opening above the box
+    robot_clearance: float = 0.20  # m: never commit to a cube the robot's tool is this close to
+    choice_scale: float = 0.10  # m: preference for near cubes, exp(-d / scale)
+    box_zone_margin: float = 0.08  # m: the box zone is its inner footprint grown by this
+    box_zone_height: float = 0.30  # m above the table: the box zone's top
+    grasp_timeout: float = 1.0  # s in the grasp phase without holding the cube: retry the reach
+    max_attempts: int = 3  # reaches for one cube before it is given up
+    release_height: float = 0.16  # m: the hand's height above the table when letting go
+    reach: HumanReachParams = dc.field(default_factory=HumanReachParams)
+
+
+@functools.lru_cache(maxsize=64)
+def _reach_from_row(row: tuple) -> HumanReach:
+    """The :class:`HumanReach` of a state segment (cached: its tables are built once)."""
+    a = np.asarray(row[:9], dtype=float).reshape(3, 3)
+    for v in a:
+        v.setflags(write=False)
+    return HumanReach(a[0], a[1], a[2], *row[9:13])
+
+
+class SimulatedHumanCore:
+    """The person's decisions as a pure step over a float vector (see the module doc).
+
+    Args:
+        home_hand: the hand's home point, world (3,).
+        box: the :class:`~systems.packing_task.BoxRegion`.
+        cube_size: cube edge, m.
+        cube_count: how many cubes there are.
+        seed: the seed of every draw.
+        behaviour: :class:`HumanBehaviour`.
+    """
+
+    def __init__(
+        self,
+        home_hand,
+        box: task.BoxRegion,
+        cube_size: float,
+        cube_count: int,
+        seed: int = 0,
+        behaviour: HumanBehaviour | None = None,
+    ):
+        self.home = np.asarray(home_hand, dtype=float).reshape(3)
+        self.box = box
+        self.cube_size = float(cube_size)
+        self.n = int(cube_count)
+        self.seed = int(seed)
+        self.behaviour = behaviour or HumanBehaviour()
+        slots = box.slots(cube_size, max(self.n, 1))
+        self.per_layer = box.slots_per_side(cube_size) ** 2
+        order = []
+        for layer in range(len(slots) // self.per_layer):  # the person's side first
+            idx = np.arange(layer * self.per_layer, (layer + 1) * self.per_layer)
+            order.extend(idx[np.argsort(np.linalg.norm(slots[idx, :2] - self.home[:2], axis=1))])
+        self.slots = slots[order]
+        self.state_size = _GIVEN_UP + self.n
+
+    # ------------------------------------------------------------------------ state
+    def initial_state(self, t: float = 0.0) -> np.ndarray:
+        x = np.zeros(self.state_size)
+        x[_MODE], x[_MODE_START], x[_PHASE_START] = M_IDLE, t, t
+        x[_CUBE], x[_GRASP_CMD], x[_HELD] = -1.0, -1.0, -1.0
+        x[_FIX_X : _FIX_Z + 1] = self.home
+        x[_SEG : _SEG + 9] = np.tile(self.home, 3)
+        x[_SEG + 9 : _SEG + 13] = [1.0, 0.4, 0.0, 0.0]
+        x[_SEG + 13] = t - 10.0
+        return x
+
+    @staticmethod
+    def mode(x) -> int:
+        return int(x[_MODE])
+
+    def reach_of(self, x) -> tuple[HumanReach, float]:
+        """The current movement segment and its start time."""
+        return _reach_from_row(tuple(float(v) for v in x[_SEG : _SEG + 13])), float(x[_SEG + 13])
+
+    def reference(self, x, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The hand reference position and velocity at time ``t`` (world, m and m/s)."""
+        reach, t0 = self.reach_of(x)
+        p, v = reach.reference([t - t0])
+        return p[0], v[0]
+
+    def status(self, x) -> np.ndarray:
+        mode = int(x[_MODE])
+        return np.array(
+            [
+                MODE_PHASE[mode],
+                x[_CUBE],
+                x[_PHASE_START],
+                1.0 if mode == M_IDLE else 0.0,
+                x[_HELD],
+                x[_WAITING],
+            ]
+        )
+
+    def committed_cube(self, x) -> int:
+        return int(x[_CUBE]) if int(x[_MODE]) in (M_FIXATE, M_REACH, M_GRASP) else -1
+
+    # ----------------------------------------------------------------------- policy
+    def robot_claims(self, robot_status) -> int:
+        """The cube the robot reaches for or grasps, else -1."""
+        phase = int(round(robot_status[task.STATUS_PHASE]))
+        if phase in (task.REACH, task.GRASP):
+            return int(round(robot_status[task.STATUS_CUBE]))
+        return -1
+
+    def available(self, x, robot_status, cubes, tool) -> np.ndarray:
+        """Which cubes the person may commit to now (bool, (N,))."""
+        b = self.behaviour
+        ok = ~self.box.contains(cubes) & (cubes[:, 2] < self.cube_size)
+        ok &= x[_GIVEN_UP : _GIVEN_UP + self.n] < 0.5
+        for c in (int(round(robot_status[task.STATUS_HELD])), self.robot_claims(robot_status)):
+            if 0 <= c < self.n:
+                ok[c] = False
+        if np.all(np.isfinite(tool)):
+            ok &= np.linalg.norm(cubes - tool, axis=1) > b.robot_clearance
+        return ok
+
+    def choose(self, x, ok, cubes) -> int | None:
+        """One seeded draw among the available cubes (near the hand's home first)."""
+        if not np.any(ok):
+            return None
+        d = np.linalg.norm(cubes[:, :2] - self.home[:2], axis=1)
+        logits = np.where(ok, -d / self.behaviour.choice_scale, -np.inf)
+        w = np.exp(logits - np.max(logits))
+        rng = np.random.default_rng([self.seed, _CHOICE, int(x[_DRAWS])])
+        x[_DRAWS] += 1
+        return int(rng.choice(self.n, p=w / w.sum()))
+
+    def box_occupied(self, robot_status, tool) -> bool:
+        """The robot transports or releases, or its tool is inside the box zone."""
+        if int(round(robot_status[task.STATUS_PHASE])) in (task.TRANSPORT, task.RELEASE):
+            return True
+        return bool(np.all(np.isfinite(tool)) and self.in_box_zone(tool))
+
+    def in_box_zone(self, point) -> bool:
+        b = self.behaviour
+        local = self.box.to_box_frame(np.asarray(point, dtype=float)[:2])[0]
+        half = np.asarray(self.box.inner_size) / 2 + b.box_zone_margin
+        return bool(np.all(np.abs(local) <= half) and point[2] <= b.box_zone_height)
+
+    def free_slot_point(self, cubes, held: int) -> np.ndarray:
+        """Where the hand lets the cube go: above the first free slot on the person's side."""
+        others = np.delete(cubes, held, axis=0) if 0 <= held < self.n else cubes
+        k = task.free_slot(self.slots, others, self.cube_size, self.per_layer)
+        if k is None:
+            xy = np.asarray(self.box.center)
+            z = self.box.rim_z
+        else:
+            xy, z = self.slots[k, :2], self.slots[k, 2] + self.cube_size
+        return np.array([xy[0], xy[1], max(self.behaviour.release_height, z + 0.05)])
+
+    # ------------------------------------------------------------------------ steps
+    def _set_mode(self, x, mode: int, t: float) -> None:
+        if MODE_PHASE[mode] != MODE_PHASE[int(x[_MODE])]:
+            x[_PHASE_START] = t
+        x[_MODE], x[_MODE_START] = mode, t
+
+    def _move(self, x, t: float, aim) -> None:
+        """Starts a new seeded movement from where the reference is now to ``aim``."""
+        start, _ = self.reference(x, t)
+        rng = np.random.default_rng([self.seed, _REACH, int(x[_DRAWS])])
+        x[_DRAWS] += 1
+        r = draw_reach(rng, start, aim, self.behaviour.reach)
+        x[_SEG : _SEG + 14] = [*r.start, *r.aim, *r.endpoint, r.duration, r.peak_fraction,
+                               r.lift, r.bow, t]  # fmt: skip
+
+    def _fixate(self, x, point) -> None:
+        x[_FIX_ID] += 1
+        x[_FIX_X : _FIX_Z + 1] = point
+
+    def _commit(self, x, t: float, cube: int, cubes) -> None:
+        x[_CUBE], x[_ATTEMPTS] = cube, 0
+        self._fixate(x, cubes[cube])
+        rng = np.random.default_rng([self.seed, _LEAD, int(x[_DRAWS])])
+        x[_DRAWS] += 1
+        x[_LEAD_TIME] = rng.uniform(*self.behaviour.gaze_lead)
+
+    def _segment_done(self, x, t: float) -> bool:
+        return t - x[_SEG + 13] >= x[_SEG + 9] - 1e-9
+
+    def _retreat(self, x, t: float) -> None:
+        x[_GRASP_CMD] = -1.0
+        self._move(x, t, self.home)
+        self._set_mode(x, M_RETREAT, t)
+
+    def step(self, x, t: float, robot_status, cube_poses, attached: int, tool) -> np.ndarray:
+        """The state after one update at time ``t`` (inputs: the robot's status (6), the cube
+        poses (N, >= 3), the cube the hand holds (-1 none), the robot's tool position (3))."""
+        b = self.behaviour
+        x = np.array(x, dtype=float)
+        cubes = np.asarray(cube_poses, dtype=float).reshape(self.n, -1)[:, :3]
+        tool = np.asarray(tool, dtype=float).reshape(3)
+        x[_HELD] = float(attached)
+        x[_WAITING] = 0.0
+        mode, cube = int(x[_MODE]), int(x[_CUBE])
+        since = t - x[_MODE_START]
+        claimed = self.robot_claims(robot_status)
+        robot_held = int(round(robot_status[task.STATUS_HELD]))
+        if mode in (M_FIXATE, M_REACH) and cube >= 0 and cube in (claimed, robot_held):
+            x[_RETARGETS] += 1  # the robot took the committed cube: choose again
+            new = self.choose(x, self.available(x, robot_status, cubes, tool), cubes)
+            if new is None:
+                x[_CUBE] = -1.0
+                if mode == M_REACH:
+                    self._retreat(x, t)
+                else:
+                    self._set_mode(x, M_IDLE, t)
+                return x
+            self._commit(x, t, new, cubes)
+            if mode == M_REACH:
+                self._move(x, t, cubes[new])
+            else:
+                x[_MODE_START] = t
+            return x
+        if mode == M_IDLE:
+            new = self.choose(x, self.available(x, robot_status, cubes, tool), cubes)
+            if new is not None:
+                self._commit(x, t, new, cubes)
+                self._set_mode(x, M_FIXATE, t)
+        elif mode == M_FIXATE:
+            if since >= x[_LEAD_TIME] - 1e-9:
+                self._move(x, t, cubes[cube])
+                self._set_mode(x, M_REACH, t)
+        elif mode == M_REACH:
+            if self._segment_done(x, t):
+                x[_GRASP_CMD] = cube
+                self._set_mode(x, M_GRASP, t)
+        elif mode == M_GRASP:
+            if attached == cube and since >= b.grasp_dwell - 1e-9:
+                if self.box_occupied(robot_status, tool):
+                    x[_WAITING] = 1.0
+                else:
+                    point = self.free_slot_point(cubes, cube)
+                    x[_SLOT_X : _SLOT_Z + 1] = point
+                    self._fixate(x, point)
+                    self._move(x, t, point)
+                    self._set_mode(x, M_TRANSPORT, t)
+            elif attached != cube and (since >= b.grasp_timeout or robot_held == cube):
+                x[_ATTEMPTS] += 1
+                if x[_ATTEMPTS] >= b.max_attempts or robot_held == cube:
+                    x[_GIVEN_UP + cube] = 1.0
+                    x[_CUBE] = -1.0
+                    self._retreat(x, t)
+                else:
+                    x[_GRASP_CMD] = -1.0
+                    self._move(x, t, cubes[cube])
+                    self._set_mode(x, M_REACH, t)
+        elif mode == M_TRANSPORT:
+            if self._segment_done(x, t):
+                x[_GRASP_CMD] = -1.0
+                self._set_mode(x, M_RELEASE, t)
+        elif mode == M_RELEASE:
+            if attached < 0 and since >= b.release_dwell - 1e-9:
+                self._retreat(x, t)
+        elif mode == M_RETREAT:
+            if self._segment_done(x, t):
+                x[_CUBE] = -1.0
+                self._set_mode(x, M_IDLE, t)
+        return x
+
+
+class SimulatedHuman(LeafSystem):
+    """The person's task behaviour (see the module doc) at ``period`` s (the controllers' 100 Hz).
+
+    The hand reference outputs are evaluated at the Context's time from the current movement
+    (continuous between updates), so the arm generator may run at any rate.
+    """
+
+    def __init__(self, core: SimulatedHumanCore, period: float = 0.01):
+        super().__init__()
+        self._core = core
+        n = core.n
+        self._robot_status = self.DeclareVectorInputPort("robot_status", task.STATUS_SIZE)
+        self._cube_poses = self.DeclareVectorInputPort("cube_poses", 4 * n)
+        self._attached = self.DeclareVectorInputPort("human_attached", 1)
+        self._tool = self.DeclareVectorInputPort("robot_tool_position", 3)
+        self._state = self.DeclareDiscreteState(core.initial_state())
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        xd = {self.discrete_state_ticket(self._state)}
+        both = xd | {self.time_ticket()}
+        self.DeclareVectorOutputPort("hand_reference", 3, self._calc_ref, both)
+        self.DeclareVectorOutputPort("hand_reference_velocity", 3, self._calc_ref_v, both)
+        self._vector_output("grasp_command", lambda x: [x[_GRASP_CMD]], xd)
+        self._vector_output("fixation_point", lambda x: x[_FIX_X : _FIX_Z + 1], xd)
+        self._vector_output("fixation_id", lambda x: [x[_FIX_ID]], xd)
+        self._vector_output("committed_cube", lambda x: [core.committed_cube(x)], xd)
+        self._vector_output("status", core.status, xd)
+        self._vector_output("retargets", lambda x: [x[_RETARGETS]], xd)
+
+    @property
+    def core(self) -> SimulatedHumanCore:
+        return self._core
+
+    def _vector_output(self, name, fn, tickets):
+        size = len(fn(self._core.initial_state()))
+
+        def calc(context, output: BasicVector):
+            output.SetFromVector(fn(self._x(context)))
+
+        self.DeclareVectorOutputPort(name, BasicVector(size), calc, tickets)
+
+    def _x(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state).get_value()
+
+    def _initialize(self, context, discrete_state):
+        discrete_state.set_value(self._state, self._core.initial_state(context.get_time()))
+
+    def _update(self, context, discrete_state):
+        x = self._core.step(
+            self._x(context),
+            context.get_time(),
+            self._robot_status.Eval(context),
+            self._cube_poses.Eval(context),
+            int(round(self._attached.Eval(context)[0])),
+            self._tool.Eval(context),
+        )
+        discrete_state.set_value(self._state, x)
+
+    def _calc_ref(self, context, output: BasicVector):
+        output.SetFromVector(self._core.reference(self._x(context), context.get_time())[0])
+
+    def _calc_ref_v(self, context, output: BasicVector):
+        output.SetFromVector(self._core.reference(self._x(context), context.get_time())[1])
+
+
+def mode_name(x) -> str:
+    """The mode of a state vector, by name (for tests and logs)."""
+    return MODE_NAMES[int(x[_MODE])]
