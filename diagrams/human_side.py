@@ -30,8 +30,8 @@ from systems.perception_systems import GazeTracker, MocapHand, ObjectDetector, T
 from systems.phase_segmenter import PhaseSegmenter, PhaseSegmenterCore, SegmenterParams
 from systems.simulated_human import HumanBehaviour, SimulatedHuman, SimulatedHumanCore
 
-#: A transport ends this close to the box's release point (its centre above the rim): the
-#: person lets go above any of the box's slots, up to about 14 cm from the centre.
+#: A transport ends this close to the box's centre at the release height: the person lets go
+#: in any of the box's slots, up to about 14 cm from the centre.
 RELEASE_RADIUS = 0.17
 
 
@@ -51,7 +51,6 @@ def behaviour_of(scenario) -> HumanBehaviour:
         release_dwell=h.release_dwell,
         robot_clearance=h.robot_clearance,
         choice_scale=h.choice_scale,
-        release_height=float(layout.box_release_point(scenario.scene)[2]),
     )
 
 
@@ -183,17 +182,22 @@ def add_perception(builder, handles, scenario, human: SimulatedHuman, cube_poses
     )
 
 
+def release_point(scenario) -> np.ndarray:
+    """Where transports end, for the segmenter: the box's centre at the height a cube is let go
+    in the bottom layer (its slots lie within :data:`RELEASE_RADIUS` of it)."""
+    s = scenario.scene
+    z = scene_models.BOX_WALL + s.cube_size / 2 + HumanBehaviour().drop_height
+    return np.array([s.box_xy[0], s.box_xy[1], z])
+
+
 def segmenter_for(scenario, params: SegmenterParams | None = None) -> PhaseSegmenterCore:
-    """The phase segmenter of ``scenario``'s person: home hand point, box release point, grasp
-    height (the cube centre's)."""
+    """The phase segmenter of ``scenario``'s person: home hand point, the box's release point,
+    grasp height (the cube centre's)."""
     p = params or SegmenterParams(
         rate=scenario.estimator.observation_rate_hz, release_radius=RELEASE_RADIUS
     )
     return PhaseSegmenterCore(
-        home_hand_position(scenario),
-        layout.box_release_point(scenario.scene),
-        scenario.scene.cube_size / 2,
-        p,
+        home_hand_position(scenario), release_point(scenario), scenario.scene.cube_size / 2, p
     )
 
 

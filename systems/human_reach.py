@@ -15,7 +15,10 @@ is a different, human-like motion family (facts.md, "Human motion"):
   hand leaves and meets the object without a vertical kick), and a lateral bow
   ``bow * 4 u (1 - u)`` to the left of the direction of motion (negative: to the right)
   (Atkeson & Hollerbach 1985). The lift is 3-10 cm, at most half the reach's horizontal
-  distance (a short reach down to a cube does not climb over it).
+  distance (a short reach down to a cube does not climb over it). A movement into or out of the
+  box adds a ``hump``, ``hump (1 - (2u - 1)^4)``: it rises steeply at the start, stays level
+  through the middle and falls steeply at the end, so a held cube clears the box's rim and is
+  lowered into (or lifted out of) the box instead of crossing its wall.
 * **Duration**: ``D = (d0 + k |target - start|) * exp(N(0, cv^2))`` clipped to 0.6-1.1 s, so
   it grows with the distance (0.62 s for 10 cm, about 1.0 s for 43 cm).
 * **Variability**: every trial draws its own peak time, lift, bow, duration and an endpoint
@@ -74,6 +77,7 @@ class HumanReach:
     peak_fraction: float  # the speed peak, fraction of the duration
     lift: float  # m
     bow: float  # m, + to the left of the motion
+    hump: float = 0.0  # m: the rim-clearing hump of moves into or out of the box
 
     @property
     def shape_b(self) -> float:
@@ -96,6 +100,9 @@ class HumanReach:
         lift = self.lift * _LIFT_GAIN * u**2 * (1.0 - u) ** 3
         dlift = self.lift * _LIFT_GAIN * u * (1.0 - u) ** 2 * (2.0 - 5.0 * u)
         bow, dbow = self.bow * 4.0 * u * (1.0 - u), self.bow * 4.0 * (1.0 - 2.0 * u)
+        w = 2.0 * u - 1.0
+        lift = lift + self.hump * (1.0 - w**4)
+        dlift = dlift - self.hump * 8.0 * w**3
         return (
             self.start + u * delta + lift * up + bow * left,
             delta + dlift * up + dbow * left,
@@ -145,8 +152,11 @@ def reach_duration(distance: float, params: HumanReachParams, noise: float = 0.0
     return float(min(max(d, lo), hi))
 
 
-def draw_reach(rng, start, aim, params: HumanReachParams | None = None) -> HumanReach:
-    """One seeded trial from ``start`` to the object at ``aim`` (both (3,), z vertical)."""
+def draw_reach(
+    rng, start, aim, params: HumanReachParams | None = None, hump: float = 0.0
+) -> HumanReach:
+    """One seeded trial from ``start`` to the object at ``aim`` (both (3,), z vertical);
+    ``hump`` (m, not drawn) for a move into or out of the box."""
     p = params or HumanReachParams()
     rng = np.random.default_rng(rng)
     start, aim = np.asarray(start, dtype=float).copy(), np.asarray(aim, dtype=float).copy()
@@ -166,4 +176,4 @@ def draw_reach(rng, start, aim, params: HumanReachParams | None = None) -> Human
     bow = float(rng.normal(p.bow_mean, p.bow_sd))
     for a in (start, aim, endpoint):
         a.setflags(write=False)
-    return HumanReach(start, aim, endpoint, duration, peak, lift, bow)
+    return HumanReach(start, aim, endpoint, duration, peak, lift, bow, float(hump))

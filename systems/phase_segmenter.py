@@ -25,7 +25,7 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.packing_task import GRASP, IDLE, REACH, RELEASE, RETREAT, TRANSPORT
+from systems.packing_task import GRASP, IDLE, PHASE_NAMES, REACH, RELEASE, RETREAT, TRANSPORT
 from systems.reach_onset import STATE_SIZE as ONSET_STATE_SIZE
 from systems.reach_onset import OnsetParams, ReachOnsetDetector
 
@@ -177,3 +177,26 @@ class PhaseSegmenter(LeafSystem):
 
     def _calc_start(self, context, output: BasicVector):
         output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_START))
+
+
+def transitions(intervals) -> list[tuple[int, float]]:
+    """(phase entered, time) of every change in a phase record, ``[[phase, start, end], ...]``
+    (phase codes or :data:`~systems.packing_task.PHASE_NAMES`), in time order."""
+    out, last = [], None
+    for row in sorted(intervals, key=lambda r: r[1]):
+        phase = row[0] if not isinstance(row[0], str) else PHASE_NAMES.index(row[0])
+        if phase != last and last is not None:
+            out.append((int(phase), float(row[1])))
+        last = phase
+    return out
+
+
+def transition_errors(truth, estimate) -> np.ndarray:
+    """For every ground-truth transition, the time to the nearest estimated transition into
+    the same phase, s (inf when the segmenter never entered that phase)."""
+    est = transitions(estimate)
+    errors = []
+    for phase, t in transitions(truth):
+        times = [s for p, s in est if p == phase]
+        errors.append(min((abs(s - t) for s in times), default=np.inf))
+    return np.asarray(errors)

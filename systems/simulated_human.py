@@ -13,7 +13,8 @@ does (its status and tool), and is *not* the estimator's model (``DESIGN.md``):
 * **Motion.** Reach, transport and retreat each follow one seeded trial of
   :func:`systems.human_reach.draw_reach` (the human-like family): reach to the cube's centre,
   transport to a point above a free box slot (the slots nearest the person first; the robot
-  fills from its own side), retreat to the hand's home point. The hand reference and its
+  fills from its own side), retreat to the hand's home point; transports and retreats are a
+  little quicker than reaches (``carry``). The hand reference and its
   velocity are outputs; :class:`~systems.human_arm_generator.HumanArmGenerator` tracks them.
 * **Grasp and release** go through the shared attachment: the grasp command names the cube at
   the end of the reach; the grasp phase lasts at least ``grasp_dwell`` and until the attachment
@@ -71,8 +72,9 @@ _CHOICE, _REACH, _LEAD = 21, 22, 23  # rng streams
 # State layout.
 (_MODE, _MODE_START, _PHASE_START, _CUBE, _GRASP_CMD, _HELD, _FIX_ID, _FIX_X, _FIX_Y, _FIX_Z,
  _DRAWS, _RETARGETS, _ATTEMPTS, _LEAD_TIME, _WAITING, _SLOT_X, _SLOT_Y, _SLOT_Z) = range(18)  # fmt: skip
-_SEG = 18  # start (3), aim (3), endpoint (3), duration, peak, lift, bow, t0
-_SEG_SIZE = 14
+_SEG = 18  # start (3), aim (3), endpoint (3), duration, peak, lift, bow, hump, t0
+_SEG_SIZE = 15
+_T0 = _SEG + 14
 _GIVEN_UP = _SEG + _SEG_SIZE  # one flag per cube
 
 
@@ -89,8 +91,13 @@ class HumanBehaviour:
     box_zone_height: float = 0.30  # m above the table: the box zone's top
     grasp_timeout: float = 1.0  # s in the grasp phase without holding the cube: retry the reach
     max_attempts: int = 3  # reaches for one cube before it is given up
-    release_height: float = 0.16  # m: the hand's height above the table when letting go
+    drop_height: float = 0.015  # m: a cube is let go this far above its place in the box
+    rim_clearance: float = 0.03  # m: a held cube's bottom passes this far above the box's rim
     reach: HumanReachParams = dc.field(default_factory=HumanReachParams)
+    # Transports and retreats: the same family, a little quicker (no object to aim at).
+    carry: HumanReachParams = dc.field(
+        default_factory=lambda: HumanReachParams(duration_offset=0.35, duration_range=(0.5, 1.0))
+    )
 
 
 @functools.lru_cache(maxsize=64)
@@ -99,7 +106,7 @@ def _reach_from_row(row: tuple) -> HumanReach:
     a = np.asarray(row[:9], dtype=float).reshape(3, 3)
     for v in a:
         v.setflags(write=False)
-    return HumanReach(a[0], a[1], a[2], *row[9:13])
+    return HumanReach(a[0], a[1], a[2], *row[9:14])
 
 
 class SimulatedHumanCore:
@@ -145,8 +152,8 @@ class SimulatedHumanCore:
         x[_CUBE], x[_GRASP_CMD], x[_HELD] = -1.0, -1.0, -1.0
         x[_FIX_X : _FIX_Z + 1] = self.home
         x[_SEG : _SEG + 9] = np.tile(self.home, 3)
-        x[_SEG + 9 : _SEG + 13] = [1.0, 0.4, 0.0, 0.0]
-        x[_SEG + 13] = t - 10.0
+        x[_SEG + 9 : _SEG + 14] = [1.0, 0.4, 0.0, 0.0, 0.0]
+        x[_T0] = t - 10.0
         return x
 
     @staticmethod
@@ -155,7 +162,7 @@ class SimulatedHumanCore:
 
     def reach_of(self, x) -> tuple[HumanReach, float]:
         """The current movement segment and its start time."""
-        return _reach_from_row(tuple(float(v) for v in x[_SEG : _SEG + 13])), float(x[_SEG + 13])
+        return _reach_from_row(tuple(float(v) for v in x[_SEG : _SEG + 14])), float(x[_T0])
 
     def reference(self, x, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The hand reference position and velocity at time ``t`` (world, m and m/s)."""
@@ -223,15 +230,21 @@ class SimulatedHumanCore:
         return bool(np.all(np.abs(local) <= half) and point[2] <= b.box_zone_height)
 
     def free_slot_point(self, cubes, held: int) -> np.ndarray:
-        """Where the hand lets the cube go: above the first free slot on the person's side."""
+        """Where the hand lets the cube go: ``drop_height`` above the first free slot on the
+        person's side (over the box's centre, clear of the rim, when it is full)."""
         others = np.delete(cubes, held, axis=0) if 0 <= held < self.n else cubes
         k = task.free_slot(self.slots, others, self.cube_size, self.per_layer)
         if k is None:
-            xy = np.asarray(self.box.center)
-            z = self.box.rim_z
-        else:
-            xy, z = self.slots[k, :2], self.slots[k, 2] + self.cube_size
-        return np.array([xy[0], xy[1], max(self.behaviour.release_height, z + 0.05)])
+            c = self.box.center
+            return np.array([c[0], c[1], self.box.rim_z + self.cube_size])
+        return self.slots[k] + np.array([0.0, 0.0, self.behaviour.drop_height])
+
+    def _hump(self, point) -> float:
+        """The hump that takes a held cube over the box's rim from or to ``point``."""
+        inside = self.in_box_zone(point) and point[2] < self.box.rim_z + self.cube_size
+        if not inside:
+            return 0.0
+        return self.box.rim_z + self.behaviour.rim_clearance + self.cube_size / 2 - point[2]
 
     # ------------------------------------------------------------------------ steps
     def _set_mode(self, x, mode: int, t: float) -> None:
@@ -239,14 +252,16 @@ class SimulatedHumanCore:
             x[_PHASE_START] = t
         x[_MODE], x[_MODE_START] = mode, t
 
-    def _move(self, x, t: float, aim) -> None:
-        """Starts a new seeded movement from where the reference is now to ``aim``."""
+    def _move(self, x, t: float, aim, hump: float = 0.0, carry: bool = False) -> None:
+        """Starts a new seeded movement from where the reference is now to ``aim`` (a reach,
+        or with ``carry`` a transport or retreat)."""
         start, _ = self.reference(x, t)
         rng = np.random.default_rng([self.seed, _REACH, int(x[_DRAWS])])
         x[_DRAWS] += 1
-        r = draw_reach(rng, start, aim, self.behaviour.reach)
-        x[_SEG : _SEG + 14] = [*r.start, *r.aim, *r.endpoint, r.duration, r.peak_fraction,
-                               r.lift, r.bow, t]  # fmt: skip
+        b = self.behaviour
+        r = draw_reach(rng, start, aim, b.carry if carry else b.reach, hump)
+        x[_SEG : _SEG + _SEG_SIZE] = [*r.start, *r.aim, *r.endpoint, r.duration,
+                                      r.peak_fraction, r.lift, r.bow, r.hump, t]  # fmt: skip
 
     def _fixate(self, x, point) -> None:
         x[_FIX_ID] += 1
@@ -260,11 +275,12 @@ class SimulatedHumanCore:
         x[_LEAD_TIME] = rng.uniform(*self.behaviour.gaze_lead)
 
     def _segment_done(self, x, t: float) -> bool:
-        return t - x[_SEG + 13] >= x[_SEG + 9] - 1e-9
+        return t - x[_T0] >= x[_SEG + 9] - 1e-9
 
     def _retreat(self, x, t: float) -> None:
         x[_GRASP_CMD] = -1.0
-        self._move(x, t, self.home)
+        start, _ = self.reference(x, t)
+        self._move(x, t, self.home, self._hump(start), carry=True)
         self._set_mode(x, M_RETREAT, t)
 
     def step(self, x, t: float, robot_status, cube_poses, attached: int, tool) -> np.ndarray:
@@ -317,7 +333,7 @@ class SimulatedHumanCore:
                     point = self.free_slot_point(cubes, cube)
                     x[_SLOT_X : _SLOT_Z + 1] = point
                     self._fixate(x, point)
-                    self._move(x, t, point)
+                    self._move(x, t, point, self._hump(point), carry=True)
                     self._set_mode(x, M_TRANSPORT, t)
             elif attached != cube and (since >= b.grasp_timeout or robot_held == cube):
                 x[_ATTEMPTS] += 1
