@@ -199,8 +199,45 @@ class SoloRobot:
     max_attempts: int = 3
 
 
-# The supervisor's methods; later issues add the task methods to this union.
-SupervisorMethod = typing.Union[Hold, Scripted, SoloRobot]  # noqa: UP007 (Drake's YAML needs typing.Union)
+@dc.dataclass
+class TurnTaking:
+    """The paper's collaborative baseline: the robot starts a pick-and-place (the cube nearest
+    its base) when the human starts a retreat, or while the human is idle at home."""
+
+    # How many times one cube may be commanded before the robot gives it up.
+    max_attempts: int = 3
+
+
+@dc.dataclass
+class Intent:
+    """The robot starts its reach during the human's reach once the posterior puts a cube away
+    from the human's likely target, and carries it into the box only while the human is not
+    grasping, transporting or releasing (``systems/anticipation_supervisor.py``)."""
+
+    # A cube is safe to take when the target probability of it and of every cube within
+    # conflict_distance of it sums below this (16 cubes under a flat posterior: 0.06 each).
+    threshold: float = 0.05
+    # Cubes above this probability are "still likely": the robot picks the safe cube farthest
+    # from them, and aborts its reach when its own cube's risk rises above it.
+    likely_threshold: float = 0.2
+    # Cubes whose centres lie this close in the table plane count with a likely target, m
+    # (about one cube pitch of the "5 cm apart" layouts).
+    conflict_distance: float = 0.10
+    # While the human is idle at home this long with no safe cube, take the nearest one anyway, s.
+    idle_patience: float = 1.0
+    # How many times one cube may be commanded before the robot gives it up.
+    max_attempts: int = 3
+
+
+# The supervisor's methods (a tagged union).
+SupervisorMethod = typing.Union[  # noqa: UP007 (Drake's YAML needs typing.Union)
+    Hold,
+    Scripted,
+    SoloRobot,
+    # SoloHuman: added by the lead with the simulated human.
+    TurnTaking,
+    Intent,
+]
 
 
 @dc.dataclass
@@ -573,6 +610,8 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
         )
     if isinstance(scenario.supervisor.method, Scripted):
         _validate_scripted(scenario.supervisor.method, s.cube_count, errors)
+    if isinstance(scenario.supervisor.method, TurnTaking | Intent):
+        _validate_task_method(scenario.supervisor.method, errors)
     region = np.asarray(s.cube_region, dtype=float)
     if len(region) < 3:
         errors.append("scene.cube_region: needs at least 3 vertices")
@@ -594,6 +633,33 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
             raise ScenarioError(f"{source}: {e}") from None
     if check_reach:
         layout.check_reachability(scenario, source)
+
+
+def _validate_task_method(method, errors: list[str]) -> None:
+    where = "supervisor.method"
+    _require(
+        errors,
+        method.max_attempts >= 1,
+        f"{where}.max_attempts",
+        f"must be at least 1, got {method.max_attempts}",
+    )
+    if not isinstance(method, Intent):
+        return
+    for field, value, lo, hi in [
+        ("threshold", method.threshold, 0.0, 1.0),
+        ("likely_threshold", method.likely_threshold, 0.0, 1.0),
+        ("conflict_distance", method.conflict_distance, 0.0, 0.5),
+        ("idle_patience", method.idle_patience, 0.0, 60.0),
+    ]:
+        _require(
+            errors, lo <= value <= hi, f"{where}.{field}", f"must be in [{lo}, {hi}], got {value}"
+        )
+    _require(
+        errors,
+        method.threshold <= method.likely_threshold,
+        f"{where}.threshold",
+        f"must not exceed likely_threshold ({method.likely_threshold}), got {method.threshold}",
+    )
 
 
 def _validate_scripted(method: Scripted, cube_count: int, errors: list[str]) -> None:

@@ -1,0 +1,478 @@
+"""The collaborative supervisors: ``turn_taking`` (the paper's baseline) and ``intent``.
+
+Both decide the robot's task command (:mod:`systems.packing_task`) from what a real robot would
+see: the estimated human phase and its start (the phase segmenter), each cube's probability of
+being the human's reach target (the ABC estimator's ``object_probabilities``: the posterior
+during a detected reach, the prior before it), the measured cube positions and the measured
+hand, and the robot's own status; never the simulated human's ground truth.
+
+**Candidates.** A cube may be chosen when its measured position is valid (finite, confident),
+it is not in the box, it rests on the table (its centre at most ``lift_tolerance`` above the
+resting height: not held or lifted), it lies farther than ``hand_clearance`` from the measured
+hand in the table plane (no exclusion while the hand is a dropout, NaN), and it has been
+commanded fewer than ``max_attempts`` times.
+
+**Risk.** ``risk(c)`` is the sum of the target probabilities of every cube whose centre lies
+within ``conflict_distance`` of c's in the table plane, c included: reaching for a neighbour of
+the human's target is a conflict too.
+
+**turn_taking.** While the robot is idle and the estimated human phase is ``RETREAT`` (the
+paper's trigger) or ``IDLE`` (the human at home, so nothing deadlocks), send ``PICK_AND_PLACE``
+for the candidate nearest the robot's base.
+
+**intent.** While the robot is idle:
+
+* during the human's ``REACH``, start as soon as some candidate's risk is below ``threshold``;
+  among those, take the one farthest from every "likely" cube (probability above
+  ``likely_threshold``: the max over candidates of the min distance to the likely cubes), or
+  the one nearest the base when none is likely;
+* during ``IDLE`` or ``RETREAT`` (the turn-taking trigger), prefer the same choice among
+  candidates below ``threshold``; failing that, the lowest-risk candidate not above
+  ``likely_threshold`` (ties: nearest the base); failing that, once the human has been idle for
+  ``idle_patience`` (or when no probabilities are valid), the nearest candidate;
+* during the human's ``GRASP``, ``TRANSPORT`` or ``RELEASE``, wait.
+
+It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
+it sends ``PICK_AND_PLACE`` as soon as the estimated human phase is none of ``GRASP``,
+``TRANSPORT``, ``RELEASE`` (a rule on the current state, evaluated every period, so it never
+waits for an event that might not come). If, while the human reaches, the risk of the robot's
+cube rises above ``likely_threshold`` before the robot's grasp has closed, it sends ``ABORT``
+and chooses again once the robot is back home (before a human reach the probabilities are only
+the prior, which the choice has already accounted for).
+
+**Handshake** (as :class:`~systems.solo_robot_supervisor.SoloRobotSupervisor`): a command is
+accepted when the robot's status names its cube and is not done; the cycle is over when the
+robot is done again; then the supervisor sends ``NONE`` for at least one period before it
+chooses again, so the same cube can be commanded again. Probabilities are valid when the vector
+is finite and sums to more than 0.5 (the estimator's sums to 1); otherwise, or when the port is
+not connected, the supervisor behaves as if it had no posterior.
+
+States (``mode``), with the command each sends:
+
+==========  ===================  ==============================================================
+ mode        command              left when
+==========  ===================  ==============================================================
+ ``wait``    ``NONE``             the robot is idle and the trigger fires: ``reach`` (intent)
+                                  or ``place`` (turn-taking)
+ ``reach``   ``PICK``             the robot waits holding (``hold``), its cube became likely
+                                  (``abort``), or the robot is done again (``wait``)
+ ``hold``    ``PICK``             the human phase allows the box (``place``); robot done (``wait``)
+ ``place``   ``PICK_AND_PLACE``   the robot is done again (``wait``)
+ ``abort``   ``ABORT``            the robot is done (``wait``); it holds after all (``hold``)
+==========  ===================  ==============================================================
+
+The state is one discrete vector ``[mode, action, cube, accepted, attempts per cube (N)]``. The
+numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates` and
+:func:`choose_farthest`); :class:`AnticipationSupervisor` wraps it.
+
+.. pydrake_system::
+    name: AnticipationSupervisor
+    input_ports:
+    - object_probabilities  (N + 1: per cube, then "none"; optional: no posterior)
+    - human_phase           (1: the estimated phase code)
+    - human_phase_start     (1: when it began, s)
+    - object_positions      (3 N: measured cube centres, NaN: not seen)
+    - object_confidence     (N: optional, all confident)
+    - hand_position         (3: the measured hand, NaN in a dropout; optional: none)
+    - robot_status          (6: the agent status of systems.packing_task)
+    output_ports:
+    - task_command          (2: [action, cube])
+    - chosen_cube           (1: the cube of the cycle in progress, or -1)
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from diagrams.scene_models import DEFAULT_CUBE_SIZE
+from systems import packing_task as task
+
+TURN_TAKING, INTENT = "turn_taking", "intent"
+METHODS = (TURN_TAKING, INTENT)
+
+W_WAIT, W_REACH, W_HOLD, W_PLACE, W_ABORT = range(5)
+MODE_NAMES = ("wait", "reach", "hold", "place", "abort")
+
+# State layout: [mode, action, cube, accepted, attempts per cube].
+_MODE, _ACTION, _CUBE, _ACCEPTED = range(4)
+_ATTEMPTS = 4
+
+_BUSY_HUMAN = frozenset({task.GRASP, task.TRANSPORT, task.RELEASE})
+
+
+@dc.dataclass(frozen=True)
+class SupervisorParams:
+    """The supervisor's method and thresholds (SI units); see the module docstring."""
+
+    method: str = INTENT  # "turn_taking" or "intent"
+    threshold: float = 0.05  # risk below which a candidate is safe to take
+    likely_threshold: float = 0.2  # probability above which a cube is still likely
+    conflict_distance: float = 0.10  # m: cubes this close count with a likely target
+    hand_clearance: float = 0.10  # m: never choose a cube this close to the measured hand
+    idle_patience: float = 1.0  # s of human idleness after which a risky cube is taken anyway
+    max_attempts: int = 3  # commands per cube before it is given up
+    rest_z: float = DEFAULT_CUBE_SIZE / 2  # m: a cube's centre height resting on the table
+    lift_tolerance: float = 0.02  # m above rest_z: higher is held or lifted
+    min_confidence: float = 0.5  # detections below this confidence are not used
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ValueError(f"method: expected one of {METHODS}, got {self.method!r}")
+        if not 0.0 <= self.threshold <= self.likely_threshold <= 1.0:
+            raise ValueError(
+                "need 0 <= threshold <= likely_threshold <= 1, got "
+                f"{self.threshold} and {self.likely_threshold}"
+            )
+        if self.conflict_distance < 0 or self.hand_clearance < 0:
+            raise ValueError("conflict_distance and hand_clearance must be non-negative")
+        if self.max_attempts < 1:
+            raise ValueError(f"max_attempts must be at least 1, got {self.max_attempts}")
+
+
+@dc.dataclass(frozen=True)
+class Observation:
+    """What the supervisor sees at one update.
+
+    ``probabilities`` (N,) per-cube target probabilities, or None when no posterior is valid;
+    ``positions`` (N, 3) measured centres; ``valid`` (N,) which of them to use; ``in_box`` (N,);
+    ``hand`` (3,) measured (NaN: a dropout); ``robot_status`` (6,).
+    """
+
+    t: float
+    probabilities: np.ndarray | None
+    human_phase: int
+    human_phase_start: float
+    positions: np.ndarray
+    valid: np.ndarray
+    in_box: np.ndarray
+    hand: np.ndarray
+    robot_status: np.ndarray
+
+
+def valid_probabilities(vector, cube_count: int) -> np.ndarray | None:
+    """The per-cube part of an ``object_probabilities`` vector (N + 1), or None when it is not
+    a usable distribution (non-finite, or summing to at most 0.5)."""
+    v = np.asarray(vector, dtype=float).reshape(-1)
+    if len(v) != cube_count + 1:
+        raise ValueError(f"object_probabilities has {len(v)} entries, expected {cube_count + 1}")
+    if not np.all(np.isfinite(v)) or v.sum() <= 0.5:
+        return None
+    return v[:cube_count].copy()
+
+
+def _xy_distances(positions: np.ndarray) -> np.ndarray:
+    xy = np.asarray(positions, dtype=float)[:, :2]
+    return np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
+
+
+def risk(
+    probabilities: np.ndarray, positions: np.ndarray, valid: np.ndarray, conflict_distance: float
+) -> np.ndarray:
+    """(N,) per cube c: the summed probability of every cube within ``conflict_distance`` of c
+    in the table plane, c included (a cube without a valid position counts for itself only)."""
+    p = np.asarray(probabilities, dtype=float)
+    ok = np.asarray(valid, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        near = _xy_distances(positions) <= conflict_distance
+    near &= ok[:, None] & ok[None, :]
+    np.fill_diagonal(near, True)
+    return near @ p
+
+
+def candidates(obs: Observation, attempts: np.ndarray, params: SupervisorParams) -> np.ndarray:
+    """(N,) the cubes the robot may choose now (see the module docstring)."""
+    p = np.asarray(obs.positions, dtype=float)
+    ok = np.asarray(obs.valid, dtype=bool) & np.all(np.isfinite(p), axis=1)
+    ok &= ~np.asarray(obs.in_box, dtype=bool)
+    ok &= np.asarray(attempts) < params.max_attempts
+    with np.errstate(invalid="ignore"):
+        ok &= p[:, 2] <= params.rest_z + params.lift_tolerance
+        hand = np.asarray(obs.hand, dtype=float)
+        if np.all(np.isfinite(hand)):
+            ok &= np.linalg.norm(p[:, :2] - hand[:2], axis=1) > params.hand_clearance
+    return ok
+
+
+def nearest_base(mask: np.ndarray, positions: np.ndarray, base_xy: np.ndarray) -> int | None:
+    """The cube in ``mask`` nearest ``base_xy`` in the table plane (ties: lowest index)."""
+    if not np.any(mask):
+        return None
+    d = np.linalg.norm(np.asarray(positions, dtype=float)[:, :2] - base_xy, axis=1)
+    d[~np.asarray(mask, dtype=bool)] = np.inf
+    return int(np.argmin(d))
+
+
+def choose_farthest(
+    mask: np.ndarray,
+    probabilities: np.ndarray,
+    positions: np.ndarray,
+    valid: np.ndarray,
+    base_xy: np.ndarray,
+    likely_threshold: float,
+) -> int | None:
+    """Among ``mask``, the cube whose nearest likely cube (probability above
+    ``likely_threshold``, valid position) is farthest; nearest the base when none is likely."""
+    if not np.any(mask):
+        return None
+    likely = (np.asarray(probabilities) > likely_threshold) & np.asarray(valid, dtype=bool)
+    if not np.any(likely):
+        return nearest_base(mask, positions, base_xy)
+    clearance = _xy_distances(positions)[:, likely].min(axis=1)
+    clearance[~np.asarray(mask, dtype=bool)] = -np.inf
+    best = np.flatnonzero(clearance >= clearance.max() - 1e-9)
+    tie = np.zeros(len(clearance), dtype=bool)
+    tie[best] = True
+    return nearest_base(tie, positions, base_xy)
+
+
+class SupervisorCore:
+    """The state machine on a plain numpy state vector (no Drake framework needed).
+
+    Args:
+        cube_count: how many cubes there are.
+        base_xy: the robot base's (x, y) in world.
+        params: the :class:`SupervisorParams`.
+    """
+
+    def __init__(self, cube_count: int, base_xy, params: SupervisorParams):
+        self.n = int(cube_count)
+        self.base_xy = np.asarray(base_xy, dtype=float).reshape(-1)[:2]
+        self.params = params
+
+    def initial_state(self) -> np.ndarray:
+        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n)])
+
+    @staticmethod
+    def command(x: np.ndarray) -> np.ndarray:
+        """The task command ``[action, cube]`` of state ``x``."""
+        return np.array([x[_ACTION], x[_CUBE] if x[_ACTION] != task.NONE else -1.0])
+
+    @staticmethod
+    def chosen(x: np.ndarray) -> int:
+        """The cube of the cycle in progress, or -1."""
+        return int(x[_CUBE]) if int(x[_MODE]) != W_WAIT else -1
+
+    @staticmethod
+    def mode(x: np.ndarray) -> str:
+        return MODE_NAMES[int(x[_MODE])]
+
+    # ------------------------------------------------------------------------- decisions
+    def choose(self, obs: Observation, attempts: np.ndarray) -> tuple[int, int] | None:
+        """``(action, cube)`` to start a cycle with, or None to wait (the robot is idle)."""
+        prm = self.params
+        cand = candidates(obs, attempts, prm)
+        if not np.any(cand):
+            return None
+        phase = obs.human_phase
+        if prm.method == TURN_TAKING:
+            if phase in (task.RETREAT, task.IDLE):
+                return task.PICK_AND_PLACE, nearest_base(cand, obs.positions, self.base_xy)
+            return None
+        if phase not in (task.REACH, task.RETREAT, task.IDLE):
+            return None
+        p = obs.probabilities
+        if p is not None:
+            r = risk(p, obs.positions, obs.valid, prm.conflict_distance)
+            safe = cand & (r < prm.threshold)
+            if np.any(safe):
+                cube = choose_farthest(
+                    safe, p, obs.positions, obs.valid, self.base_xy, prm.likely_threshold
+                )
+                return task.PICK, cube
+            if phase == task.REACH:
+                return None
+            unlikely = cand & (r <= prm.likely_threshold)
+            if np.any(unlikely):
+                lowest = unlikely & (r <= r[unlikely].min() + 1e-12)
+                return task.PICK, nearest_base(lowest, obs.positions, self.base_xy)
+            patient = (
+                phase == task.IDLE and obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
+            )
+            if not patient:
+                return None
+        elif phase == task.REACH:
+            return None
+        return task.PICK, nearest_base(cand, obs.positions, self.base_xy)
+
+    def should_abort(self, obs: Observation, cube: int) -> bool:
+        """Intent only: the human reaches and the robot's cube became likely."""
+        if self.params.method != INTENT or obs.probabilities is None:
+            return False
+        if obs.human_phase != task.REACH:
+            return False
+        r = risk(obs.probabilities, obs.positions, obs.valid, self.params.conflict_distance)
+        return bool(r[cube] > self.params.likely_threshold)
+
+    # ---------------------------------------------------------------------------- update
+    def step(self, x_old: np.ndarray, obs: Observation) -> np.ndarray:
+        """The state after one update period."""
+        x = np.asarray(x_old, dtype=float).copy()
+        status = np.asarray(obs.robot_status, dtype=float)
+        done = status[task.STATUS_DONE] > 0.5
+        waiting = status[task.STATUS_WAITING] > 0.5
+        robot_phase = int(round(status[task.STATUS_PHASE]))
+        held = int(round(status[task.STATUS_HELD]))
+        mode, cube = int(x[_MODE]), int(x[_CUBE])
+        if mode in (W_REACH, W_PLACE) and not done and int(round(status[task.STATUS_CUBE])) == cube:
+            x[_ACCEPTED] = 1.0
+        accepted = x[_ACCEPTED] > 0.5
+        if mode == W_WAIT:
+            if done:
+                start = self.choose(obs, x[_ATTEMPTS:])
+                if start is not None:
+                    action, cube = start
+                    x[_MODE] = W_PLACE if action == task.PICK_AND_PLACE else W_REACH
+                    x[_ACTION], x[_CUBE], x[_ACCEPTED] = action, cube, 0.0
+                    x[_ATTEMPTS + cube] += 1
+        elif mode == W_REACH:
+            if accepted and done:
+                self._end(x)
+            elif accepted and waiting:
+                x[_MODE] = W_HOLD
+                self._release_if_allowed(x, obs)
+            elif (
+                accepted
+                and robot_phase in (task.REACH, task.GRASP)
+                and held != cube
+                and self.should_abort(obs, cube)
+            ):
+                x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+        elif mode == W_HOLD:
+            if done:
+                self._end(x)
+            elif waiting:
+                self._release_if_allowed(x, obs)
+        elif mode == W_PLACE:
+            if accepted and done:
+                self._end(x)
+        elif mode == W_ABORT:
+            if done:
+                self._end(x)
+            elif waiting:  # the grasp closed before the abort arrived: carry on
+                x[_MODE], x[_ACTION] = W_HOLD, task.PICK
+                self._release_if_allowed(x, obs)
+        return x
+
+    @staticmethod
+    def _release_if_allowed(x: np.ndarray, obs: Observation) -> None:
+        if obs.human_phase not in _BUSY_HUMAN:
+            x[_MODE], x[_ACTION] = W_PLACE, task.PICK_AND_PLACE
+
+    @staticmethod
+    def _end(x: np.ndarray) -> None:
+        x[_MODE], x[_ACTION], x[_CUBE], x[_ACCEPTED] = W_WAIT, task.NONE, -1.0, 0.0
+
+
+class AnticipationSupervisor(LeafSystem):
+    """The ``turn_taking`` or ``intent`` supervisor (see the module docstring for the rules).
+
+    Args:
+        method: ``"turn_taking"`` or ``"intent"``, or a :class:`SupervisorParams`.
+        cube_count: how many cubes there are (N).
+        box: the :class:`~systems.packing_task.BoxRegion` (cubes in it are never chosen).
+        base_xy: the robot base's (x, y) in world; nearer cubes go first.
+        period: the update period, s (the robot controller's).
+        **params: :class:`SupervisorParams` fields (threshold, likely_threshold, ...) when
+            ``method`` is a name.
+    """
+
+    def __init__(
+        self,
+        method: str | SupervisorParams,
+        cube_count: int,
+        box: task.BoxRegion,
+        base_xy,
+        period: float = 0.01,
+        **params,
+    ):
+        super().__init__()
+        if isinstance(method, SupervisorParams):
+            if params:
+                raise ValueError(f"give either SupervisorParams or fields, not both: {params}")
+            prm = method
+        else:
+            prm = SupervisorParams(method=method, **params)
+        if cube_count < 1:
+            raise ValueError(f"cube_count must be at least 1, got {cube_count}")
+        self.core = SupervisorCore(cube_count, base_xy, prm)
+        self._box = box
+        n = int(cube_count)
+        self._n = n
+        self._probabilities = self.DeclareVectorInputPort("object_probabilities", n + 1)
+        self._phase = self.DeclareVectorInputPort("human_phase", 1)
+        self._phase_start = self.DeclareVectorInputPort("human_phase_start", 1)
+        self._positions = self.DeclareVectorInputPort("object_positions", 3 * n)
+        self._confidence = self.DeclareVectorInputPort("object_confidence", n)
+        self._hand = self.DeclareVectorInputPort("hand_position", 3)
+        self._status = self.DeclareVectorInputPort("robot_status", task.STATUS_SIZE)
+        self._state = self.DeclareDiscreteState(self.core.initial_state())
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+        xd = {self.discrete_state_ticket(self._state)}
+        self.DeclareVectorOutputPort(
+            "task_command",
+            BasicVector(task.COMMAND_SIZE),
+            lambda context, out: out.SetFromVector(self.core.command(self._x(context))),
+            xd,
+        )
+        self.DeclareVectorOutputPort(
+            "chosen_cube",
+            BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, self.core.chosen(self._x(context))),
+            xd,
+        )
+
+    @property
+    def params(self) -> SupervisorParams:
+        return self.core.params
+
+    def _x(self, context) -> np.ndarray:
+        return context.get_discrete_state(self._state).value()
+
+    def mode(self, context) -> str:
+        """The current state's name (``wait``, ``reach``, ``hold``, ``place``, ``abort``)."""
+        return self.core.mode(self._x(context))
+
+    def attempts(self, context) -> np.ndarray:
+        """How many times each cube has been commanded."""
+        return self._x(context)[_ATTEMPTS:].copy()
+
+    def observation(self, context) -> Observation:
+        """The inputs as the core sees them."""
+        n = self._n
+        positions = np.asarray(self._positions.Eval(context), dtype=float).reshape(n, 3)
+        valid = np.all(np.isfinite(positions), axis=1)
+        if self._confidence.HasValue(context):
+            valid &= np.asarray(self._confidence.Eval(context)) >= self.params.min_confidence
+        with np.errstate(invalid="ignore"):
+            in_box = self._box.contains(positions) & valid
+        probabilities = None
+        if self._probabilities.HasValue(context):
+            probabilities = valid_probabilities(self._probabilities.Eval(context), n)
+        hand = (
+            np.asarray(self._hand.Eval(context), dtype=float)
+            if self._hand.HasValue(context)
+            else np.full(3, np.nan)
+        )
+        phase = float(self._phase.Eval(context)[0])
+        return Observation(
+            t=context.get_time(),
+            probabilities=probabilities,
+            human_phase=int(round(phase)) if np.isfinite(phase) else -1,
+            human_phase_start=float(self._phase_start.Eval(context)[0]),
+            positions=positions,
+            valid=valid,
+            in_box=in_box,
+            hand=hand,
+            robot_status=np.asarray(self._status.Eval(context), dtype=float),
+        )
+
+    def _initialize(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self.core.initial_state())
+
+    def _update(self, context, discrete_state):
+        x = self.core.step(self._x(context), self.observation(context))
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x)

@@ -1,0 +1,478 @@
+"""The turn-taking and intent supervisors on fixed-input Contexts with handcrafted posteriors and
+phases (start, wait, choose the farthest candidate, fall back, hold the transport, abort), and
+one closed loop with the real robot controller: PICK, wait holding, PICK_AND_PLACE."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from diagrams.layout import robot_base_pose
+from diagrams.scenario import load_scenario
+from diagrams.scene_models import BOX_WALL
+from systems import packing_task as task
+from systems.anticipation_supervisor import (
+    AnticipationSupervisor,
+    Observation,
+    SupervisorCore,
+    SupervisorParams,
+    candidates,
+    choose_farthest,
+    risk,
+    valid_probabilities,
+)
+from systems.ur5e_differential_ik import Ur5eDifferentialIk
+
+REPO = Path(__file__).resolve().parents[1]
+BOX = task.BoxRegion(
+    center=(-0.05, 0.48), yaw=0.0, inner_size=(0.26, 0.26), floor_z=0.008, rim_z=0.108
+)
+BASE = np.array([0.33, 0.0])
+Z = 0.0225  # a resting 4.5 cm cube's centre
+# c0 nearest the base; c1 the human's likely target; c4 its neighbour (8 cm); c2 and c3 away.
+XY = np.array([[0.00, 0.00], [-0.30, 0.00], [-0.30, -0.20], [-0.05, -0.20], [-0.22, 0.00]])
+POSITIONS = np.column_stack([XY, np.full(len(XY), Z)])
+N = len(XY)
+# The human reaches for c1: c0, c2, c3 are safe, c3 the farthest from c1 (0.32 m vs 0.30, 0.20).
+FOCUSED = np.array([0.01, 0.90, 0.01, 0.01, 0.02, 0.05])
+FLAT = np.array([0.19, 0.19, 0.19, 0.19, 0.19, 0.05])
+PERIOD = 0.01
+
+
+def _reaching(cube, held=-1.0):
+    return np.array([task.REACH, cube, 0.0, 0.0, held, 0.0])
+
+
+def _holding(cube):
+    return np.array([task.TRANSPORT, cube, 0.0, 0.0, cube, 1.0])
+
+
+def _moving(cube, phase=task.TRANSPORT):
+    return np.array([phase, cube, 0.0, 0.0, cube, 0.0])
+
+
+class Harness:
+    """One supervisor and Context with fixed inputs; ``tick`` runs one periodic update."""
+
+    def __init__(self, method="intent", context=None, system=None, **params):
+        self.sys = system or AnticipationSupervisor(method, N, BOX, BASE, PERIOD, **params)
+        self.ctx = context or self.sys.CreateDefaultContext()
+        self.t = 0.0
+        self.set(
+            probabilities=FLAT,
+            phase=task.IDLE,
+            phase_start=0.0,
+            positions=POSITIONS,
+            hand=np.full(3, np.nan),
+            status=task.idle_status(),
+        )
+
+    def set(self, **inputs):
+        names = {
+            "probabilities": "object_probabilities",
+            "phase": "human_phase",
+            "phase_start": "human_phase_start",
+            "positions": "object_positions",
+            "hand": "hand_position",
+            "status": "robot_status",
+            "confidence": "object_confidence",
+        }
+        for key, value in inputs.items():
+            self.sys.GetInputPort(names[key]).FixValue(
+                self.ctx, np.atleast_1d(np.asarray(value, dtype=float)).ravel()
+            )
+
+    def tick(self, n=1):
+        for _ in range(n):
+            self.t = round(self.t + PERIOD, 9)
+            self.ctx.SetTime(self.t)
+            values = self.sys.EvalUniquePeriodicDiscreteUpdate(self.ctx)
+            self.ctx.SetDiscreteState(values.get_vector(0).CopyToVector())
+        return self.command()
+
+    def command(self):
+        a, c = self.sys.GetOutputPort("task_command").Eval(self.ctx)
+        return int(a), int(c)
+
+    def chosen(self):
+        return int(self.sys.GetOutputPort("chosen_cube").Eval(self.ctx)[0])
+
+
+# ------------------------------------------------------------------------- the plain core
+
+
+def test_risk_sums_the_probability_of_neighbours_within_the_conflict_distance():
+    valid = np.ones(N, bool)
+    r = risk(FOCUSED[:N], POSITIONS, valid, 0.10)
+    np.testing.assert_allclose(r, [0.01, 0.92, 0.01, 0.01, 0.92])
+    # A cube whose position is unknown counts for itself only.
+    valid[4] = False
+    r = risk(FOCUSED[:N], POSITIONS, valid, 0.10)
+    np.testing.assert_allclose(r[[1, 4]], [0.90, 0.02])
+    # Wider: c0 now shares the mass of c3 (0.21 m away) and c4 (0.22 m), not c1's (0.30 m).
+    r = risk(FOCUSED[:N], POSITIONS, np.ones(N, bool), 0.25)
+    assert r[0] == pytest.approx(0.01 + 0.01 + 0.02)
+
+
+def test_farthest_candidate_from_the_likely_cubes_and_nearest_the_base_when_none_is_likely():
+    valid = np.ones(N, bool)
+    safe = np.array([True, False, True, True, False])
+    assert choose_farthest(safe, FOCUSED[:N], POSITIONS, valid, BASE, 0.2) == 3
+    assert choose_farthest(safe, FLAT[:N], POSITIONS, valid, BASE, 0.2) == 0
+
+
+def test_probabilities_that_are_not_a_distribution_count_as_no_posterior():
+    assert valid_probabilities(FOCUSED, N) is not None
+    assert valid_probabilities(np.zeros(N + 1), N) is None
+    assert valid_probabilities(np.full(N + 1, np.nan), N) is None
+    with pytest.raises(ValueError, match="object_probabilities has 5 entries, expected 6"):
+        valid_probabilities(np.ones(N), N)
+
+
+def test_bad_parameters_are_named():
+    with pytest.raises(ValueError, match="method: expected one of"):
+        SupervisorParams(method="intnet")
+    with pytest.raises(ValueError, match="threshold <= likely_threshold"):
+        SupervisorParams(threshold=0.5, likely_threshold=0.2)
+    with pytest.raises(ValueError, match="max_attempts must be at least 1"):
+        SupervisorParams(max_attempts=0)
+
+
+def _observation(**kw):
+    base = dict(
+        t=0.0,
+        probabilities=FOCUSED[:N],
+        human_phase=task.REACH,
+        human_phase_start=0.0,
+        positions=POSITIONS,
+        valid=np.ones(N, bool),
+        in_box=np.zeros(N, bool),
+        hand=np.full(3, np.nan),
+        robot_status=task.idle_status(),
+    )
+    base.update(kw)
+    return Observation(**base)
+
+
+def test_candidates_exclude_the_box_lifted_cubes_the_hand_and_used_up_attempts():
+    prm = SupervisorParams()
+    attempts = np.zeros(N)
+    assert candidates(_observation(), attempts, prm).all()
+    lifted = POSITIONS.copy()
+    lifted[2, 2] = Z + 0.03
+    in_box = np.zeros(N, bool)
+    in_box[0] = True
+    attempts[4] = prm.max_attempts
+    hand = np.array([-0.05, -0.13, 0.2])  # 7 cm from c3 in the table plane, high above it
+    obs = _observation(positions=lifted, in_box=in_box, hand=hand)
+    assert candidates(obs, attempts, prm).tolist() == [False, True, False, False, False]
+
+
+def test_a_cube_is_given_up_after_max_attempts():
+    core = SupervisorCore(N, BASE, SupervisorParams(max_attempts=2))
+    x = core.initial_state()
+    x[4 + 3] = 2  # c3, the best choice, was commanded twice already
+    x = core.step(x, _observation())
+    assert core.command(x).tolist() == [task.PICK, 0]  # c0: the next farthest from c1
+
+
+# --------------------------------------------------------------------------- turn-taking
+
+
+def test_turn_taking_waits_during_the_human_reach_and_starts_at_its_retreat():
+    h = Harness("turn_taking")
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    for phase in (task.REACH, task.GRASP, task.TRANSPORT, task.RELEASE):
+        h.set(phase=phase)
+        assert h.tick(5) == (task.NONE, -1)
+    h.set(phase=task.RETREAT, phase_start=0.2)
+    assert h.tick() == (task.PICK_AND_PLACE, 0)  # nearest the base
+    assert h.chosen() == 0
+    # It waits for the robot to accept and finish before it chooses again.
+    h.set(status=_reaching(0))
+    assert h.tick(3) == (task.PICK_AND_PLACE, 0)
+    h.set(status=task.idle_status())
+    assert h.tick() == (task.NONE, -1)
+    assert h.chosen() == -1
+    assert h.tick() == (task.PICK_AND_PLACE, 0)  # the cube was not packed: again
+    assert h.sys.attempts(h.ctx)[0] == 2
+
+
+def test_turn_taking_starts_while_the_human_is_idle_at_home():
+    h = Harness("turn_taking")
+    assert h.tick() == (task.PICK_AND_PLACE, 0)
+
+
+# --------------------------------------------------------------------------------- intent
+
+
+def test_intent_starts_during_the_reach_with_the_candidate_farthest_from_the_target():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    assert h.tick() == (task.PICK, 3)
+    assert h.sys.mode(h.ctx) == "reach" and h.chosen() == 3
+
+
+def test_intent_waits_during_the_reach_while_every_candidate_is_risky():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FLAT)
+    assert h.tick(20) == (task.NONE, -1)
+    # The posterior sharpens on c1: now it goes.
+    h.set(probabilities=FOCUSED)
+    assert h.tick() == (task.PICK, 3)
+
+
+def test_intent_waits_during_the_reach_without_a_valid_posterior():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=np.full(N + 1, np.nan))
+    assert h.tick(10) == (task.NONE, -1)
+    h.set(phase=task.RETREAT)
+    assert h.tick() == (task.PICK, 0)  # the turn-taking trigger and choice
+
+
+def test_intent_does_not_start_while_the_human_grasps_transports_or_releases():
+    h = Harness("intent")
+    h.set(probabilities=FOCUSED)
+    for phase in (task.GRASP, task.TRANSPORT, task.RELEASE):
+        h.set(phase=phase)
+        assert h.tick(5) == (task.NONE, -1)
+
+
+def test_intent_falls_back_at_idle_and_retreat_preferring_safe_cubes():
+    # c0, nearest the base, is the human's likely target: the fallback takes safe c2 (farthest).
+    p = np.array([0.85, 0.02, 0.01, 0.02, 0.05, 0.05])
+    h = Harness("intent")
+    h.set(phase=task.RETREAT, probabilities=p)
+    assert h.tick() == (task.PICK, 2)
+    # No safe cube but some not likely: the lowest risk of those (c2 and c3 tie; c3 nearer).
+    p = np.array([0.30, 0.18, 0.10, 0.10, 0.17, 0.15])
+    h = Harness("intent")
+    h.set(phase=task.IDLE, probabilities=p)
+    assert h.tick() == (task.PICK, 3)
+
+
+def test_intent_at_idle_waits_on_likely_cubes_until_its_patience_runs_out():
+    p = np.array([0.22, 0.22, 0.22, 0.22, 0.07, 0.05])  # every risk above 0.2
+    h = Harness("intent", idle_patience=0.5)
+    h.set(phase=task.IDLE, phase_start=0.0, probabilities=p)
+    assert h.tick(40) == (task.NONE, -1)  # t = 0.4 s
+    h.set(phase=task.RETREAT)
+    assert h.tick(20) == (task.NONE, -1)  # a retreat never runs out of patience
+    h.set(phase=task.IDLE, phase_start=0.6)
+    assert h.tick(49) == (task.NONE, -1)  # t = 1.09 s: idle for 0.49 s
+    assert h.tick() == (task.PICK, 0)
+
+
+def test_intent_holds_the_transport_while_the_human_grasps_transports_or_releases():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    assert h.tick() == (task.PICK, 3)
+    h.set(status=_reaching(3))
+    h.tick(3)
+    h.set(status=_moving(3, task.GRASP), phase=task.GRASP)
+    h.tick(3)
+    h.set(status=_holding(3))
+    for phase in (task.GRASP, task.TRANSPORT, task.RELEASE):
+        h.set(phase=phase, probabilities=np.eye(N + 1)[-1])
+        assert h.tick(10) == (task.PICK, 3)
+        assert h.sys.mode(h.ctx) == "hold"
+    h.set(phase=task.RETREAT)
+    assert h.tick() == (task.PICK_AND_PLACE, 3)
+    # Once released it carries on whatever the human does; done: NONE, then a new choice.
+    h.set(status=_moving(3), phase=task.TRANSPORT)
+    assert h.tick(10) == (task.PICK_AND_PLACE, 3)
+    h.set(status=task.idle_status(), phase=task.IDLE, probabilities=FOCUSED)
+    assert h.tick() == (task.NONE, -1)
+    assert h.tick()[0] == task.PICK
+
+
+def test_intent_releases_at_once_when_the_robot_holds_while_the_human_is_at_home():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    h.tick()
+    h.set(status=_reaching(3))
+    h.tick()
+    h.set(status=_holding(3), phase=task.IDLE)
+    assert h.tick() == (task.PICK_AND_PLACE, 3)
+
+
+def test_intent_aborts_when_its_cube_becomes_likely_before_the_grasp_and_chooses_again():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    assert h.tick() == (task.PICK, 3)
+    h.set(status=_reaching(3))
+    assert h.tick(5) == (task.PICK, 3)
+    turned = np.array([0.01, 0.40, 0.01, 0.45, 0.08, 0.05])  # the human turned to c3
+    h.set(probabilities=turned)
+    assert h.tick() == (task.ABORT, 3)
+    assert h.sys.mode(h.ctx) == "abort"
+    h.set(status=_moving(3, task.RETREAT))
+    assert h.tick(5) == (task.ABORT, 3)
+    h.set(status=task.idle_status())
+    assert h.tick() == (task.NONE, -1)
+    assert h.tick() == (task.PICK, 0)  # safe: c0 (0.21 m from c3) and c2 (0.20 m from c1)
+    assert h.sys.attempts(h.ctx).tolist() == [1, 0, 0, 1, 0]
+
+
+def test_no_abort_once_the_grasp_has_closed_and_a_late_abort_turns_into_a_hold():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    h.tick()
+    h.set(status=_reaching(3))
+    h.tick()
+    turned = np.array([0.01, 0.40, 0.01, 0.45, 0.08, 0.05])
+    h.set(status=np.array([task.GRASP, 3, 0.0, 0.0, 3, 0.0]), probabilities=turned)
+    assert h.tick(3) == (task.PICK, 3)  # it holds the cube already
+    # An abort the robot ignored (the grasp closed meanwhile): the robot waits holding.
+    h2 = Harness("intent")
+    h2.set(phase=task.REACH, probabilities=FOCUSED)
+    h2.tick()
+    h2.set(status=_reaching(3))
+    h2.tick()
+    h2.set(probabilities=turned)
+    assert h2.tick() == (task.ABORT, 3)
+    h2.set(status=_holding(3), phase=task.GRASP)
+    assert h2.tick() == (task.PICK, 3)
+    h2.set(phase=task.RETREAT)
+    assert h2.tick() == (task.PICK_AND_PLACE, 3)
+
+
+def test_never_a_cube_near_the_measured_hand_in_the_box_or_lifted():
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED, hand=[-0.04, -0.18, 0.05])  # at c3
+    assert h.tick() == (task.PICK, 0)  # c3 would be first, c0 next (0.30 m from c1)
+    positions = POSITIONS.copy()
+    positions[3] = [-0.05, 0.48, BOX.floor_z + Z]  # c3 lies in the box
+    positions[0, 2] = Z + 0.05  # c0 is lifted (held)
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED, positions=positions)
+    assert h.tick() == (task.PICK, 2)
+    # Low-confidence detections are not used either.
+    h = Harness("intent")
+    h.set(phase=task.REACH, probabilities=FOCUSED, confidence=[1, 1, 1, 0.2, 1])
+    assert h.tick() == (task.PICK, 0)
+
+
+def test_every_cube_in_the_box_means_none_for_good():
+    positions = np.tile([-0.05, 0.48, BOX.floor_z + Z], (N, 1))
+    h = Harness("turn_taking")
+    h.set(positions=positions, phase=task.RETREAT)
+    assert h.tick(20) == (task.NONE, -1)
+
+
+# ------------------------------------------------------------------ Contexts and resetting
+
+
+def test_two_contexts_are_independent_and_reinitialising_resets():
+    a = Harness("intent")
+    b = Harness("intent", system=a.sys)
+    a.set(phase=task.REACH, probabilities=FOCUSED)
+    assert a.tick() == (task.PICK, 3)
+    b.set(phase=task.GRASP)
+    assert b.tick() == (task.NONE, -1)  # b: the human grasps
+    assert a.sys.mode(a.ctx) == "reach" and a.sys.mode(b.ctx) == "wait"
+    simulator = Simulator(a.sys, a.ctx)
+    simulator.Initialize()  # the initialization event resets the state
+    assert a.command() == (task.NONE, -1)
+    assert a.sys.attempts(a.ctx).tolist() == [0] * N
+    simulator.AdvanceTo(a.t + 0.05)
+    assert a.command() == (task.PICK, 3)
+    assert a.sys.attempts(a.ctx).tolist() == [0, 0, 0, 1, 0]
+
+
+def test_unconnected_probabilities_mean_no_posterior():
+    system = AnticipationSupervisor("intent", N, BOX, BASE)
+    ctx = system.CreateDefaultContext()
+    system.GetInputPort("human_phase").FixValue(ctx, [task.RETREAT])
+    system.GetInputPort("human_phase_start").FixValue(ctx, [0.0])
+    system.GetInputPort("object_positions").FixValue(ctx, POSITIONS.ravel())
+    system.GetInputPort("robot_status").FixValue(ctx, task.idle_status())
+    values = system.EvalUniquePeriodicDiscreteUpdate(ctx)
+    ctx.SetDiscreteState(values.get_vector(0).CopyToVector())
+    assert system.GetOutputPort("task_command").Eval(ctx).tolist() == [task.PICK, 0]
+    with pytest.raises(ValueError, match="give either SupervisorParams or fields"):
+        AnticipationSupervisor(SupervisorParams(), N, BOX, BASE, threshold=0.1)
+
+
+# ------------------------------------------------------------------------------ closed loop
+
+
+def test_closed_loop_with_the_robot_controller_pick_wait_then_place():
+    """The real controller (ideal gripper: it holds what it commands) with one cube: PICK during
+    the human's reach, the robot waits holding through the human's grasp, then places."""
+    scenario = load_scenario(REPO / "scenarios/test_small.yaml")
+    s = scenario.scene
+    n = s.cube_count
+    box = task.BoxRegion.from_scene(s, BOX_WALL)
+    X_base = robot_base_pose(scenario)
+    z = s.cube_size / 2
+    poses = np.array([[x, y, z, yaw] for x, y, yaw in s.cubes])
+    builder = DiagramBuilder()
+    controller = builder.AddSystem(
+        Ur5eDifferentialIk(X_base, scenario.robot.home_posture, box, n, s.cube_size)
+    )
+    supervisor = builder.AddSystem(
+        AnticipationSupervisor("intent", n, box, X_base.translation()[:2], rest_z=z)
+    )
+
+    def source(value):
+        return builder.AddSystem(
+            ConstantVectorSource(np.asarray(value, dtype=float))
+        ).get_output_port()
+
+    builder.Connect(source(poses.ravel()), controller.GetInputPort("cube_poses"))
+    state = np.concatenate([scenario.robot.home_posture, np.zeros(6)])
+    builder.Connect(source(state), controller.GetInputPort("robot_state"))
+    builder.Connect(
+        controller.GetOutputPort("grasp_command"), controller.GetInputPort("robot_attached")
+    )
+    builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
+    builder.Connect(
+        supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
+    )
+    builder.Connect(source(poses[:, :3].ravel()), supervisor.GetInputPort("object_positions"))
+    # The human reaches for cube 0; the others are safe.
+    p = np.zeros(n + 1)
+    p[0], p[-1] = 0.9, 0.1
+    builder.Connect(source(p), supervisor.GetInputPort("object_probabilities"))
+    builder.Connect(source([0.0]), supervisor.GetInputPort("human_phase_start"))
+    builder.ExportInput(supervisor.GetInputPort("human_phase"), "human_phase")
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    phase_port = diagram.get_input_port(0)
+    phase_port.FixValue(root, [task.REACH])
+    sup_ctx = supervisor.GetMyContextFromRoot(root)
+    ctl_ctx = controller.GetMyContextFromRoot(root)
+    simulator.Initialize()
+
+    def status():
+        return controller.GetOutputPort("status").Eval(ctl_ctx)
+
+    def run_until(predicate, limit):
+        while root.get_time() < limit:
+            simulator.AdvanceTo(round(root.get_time() + 0.02, 9))
+            if predicate():
+                return
+        raise AssertionError(f"not by t = {limit}: supervisor {supervisor.mode(sup_ctx)}")
+
+    run_until(lambda: status()[task.STATUS_PHASE] == task.REACH, 0.2)
+    cube = int(status()[task.STATUS_CUBE])
+    assert cube != 0 and supervisor.GetOutputPort("chosen_cube").Eval(sup_ctx)[0] == cube
+    phase_port.FixValue(root, [task.GRASP])  # the human grasps: the robot must wait holding
+    run_until(lambda: status()[task.STATUS_WAITING] > 0.5, 4.0)
+    held_from = root.get_time()
+    simulator.AdvanceTo(held_from + 0.5)
+    assert status()[task.STATUS_WAITING] > 0.5 and int(status()[task.STATUS_HELD]) == cube
+    assert supervisor.mode(sup_ctx) == "hold"
+    phase_port.FixValue(root, [task.RETREAT])
+    run_until(lambda: status()[task.STATUS_PHASE] == task.RELEASE, held_from + 4.0)
+    phase_port.FixValue(root, [task.TRANSPORT])  # no new start while the human transports
+    run_until(lambda: status()[task.STATUS_DONE] > 0.5, held_from + 8.0)
+    simulator.AdvanceTo(root.get_time() + 0.05)
+    assert supervisor.mode(sup_ctx) == "wait"
+    assert supervisor.attempts(sup_ctx).sum() == 1
+    assert supervisor.GetOutputPort("task_command").Eval(sup_ctx).tolist() == [task.NONE, -1]
