@@ -2,7 +2,15 @@
 
 import pytest
 
-from diagrams.scenario import Hold, Scenario, ScenarioError, Scripted, load_scenario
+from diagrams.scenario import (
+    Hold,
+    Intent,
+    Scenario,
+    ScenarioError,
+    Scripted,
+    TurnTaking,
+    load_scenario,
+)
 
 
 def test_default_scenario_loads_with_sixteen_cubes_and_sap(repo):
@@ -26,6 +34,19 @@ def test_tagged_union_selects_the_method(tmp_path):
     scenario = load_scenario(path)
     assert isinstance(scenario.supervisor.method, Scripted)
     assert scenario.supervisor.method.grasps == [[1.0, 1.0, 2.0]]
+
+
+def test_turn_taking_and_intent_methods_load_with_their_defaults_and_overrides(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("supervisor:\n  method: !TurnTaking {}\n")
+    method = load_scenario(path).supervisor.method
+    assert isinstance(method, TurnTaking) and method.max_attempts == 3
+    path.write_text("supervisor:\n  method: !Intent {threshold: 0.1}\n")
+    method = load_scenario(path).supervisor.method
+    assert isinstance(method, Intent)
+    assert method.threshold == pytest.approx(0.1)
+    assert method.likely_threshold == pytest.approx(Intent().likely_threshold)
+    assert method.conflict_distance == pytest.approx(0.10)
 
 
 def _error(tmp_path, text: str, overrides=()) -> str:
@@ -135,3 +156,16 @@ def test_defaults_dataclass_matches_default_yaml(repo):
     assert from_file.scene == defaults.scene
     assert from_file.human == defaults.human
     assert from_file.robot.base_xyz == defaults.robot.base_xyz
+
+
+def test_unknown_key_in_intent_names_the_field_and_suggests_the_right_one(tmp_path):
+    message = _error(tmp_path, "supervisor:\n  method: !Intent {treshold: 0.1}\n")
+    assert "supervisor.method.treshold: unknown field (did you mean 'threshold'?)" in message
+
+
+def test_intent_thresholds_out_of_order_are_rejected(tmp_path):
+    text = "supervisor:\n  method: !Intent {threshold: 0.3, likely_threshold: 0.2}\n"
+    message = _error(tmp_path, text)
+    assert "supervisor.method.threshold: must not exceed likely_threshold (0.2), got 0.3" in message
+    message = _error(tmp_path, "supervisor:\n  method: !TurnTaking {max_attempts: 0}\n")
+    assert "supervisor.method.max_attempts: must be at least 1, got 0" in message
