@@ -131,6 +131,26 @@ class SupervisorParams:
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts must be at least 1, got {self.max_attempts}")
 
+    @classmethod
+    def from_scenario(cls, method, cube_size: float = DEFAULT_CUBE_SIZE) -> SupervisorParams:
+        """From a scenario's ``supervisor.method`` (``TurnTaking`` or ``Intent`` of
+        :mod:`diagrams.scenario`) and the cubes' edge length (their resting height)."""
+        from diagrams.scenario import Intent, TurnTaking  # local: the schema imports much
+
+        if not isinstance(method, TurnTaking | Intent):
+            raise ValueError(f"not a TurnTaking or Intent method: {type(method).__name__}")
+        common = dict(max_attempts=method.max_attempts, rest_z=cube_size / 2)
+        if isinstance(method, TurnTaking):
+            return cls(method=TURN_TAKING, **common)
+        return cls(
+            method=INTENT,
+            threshold=method.threshold,
+            likely_threshold=method.likely_threshold,
+            conflict_distance=method.conflict_distance,
+            idle_patience=method.idle_patience,
+            **common,
+        )
+
 
 @dc.dataclass(frozen=True)
 class Observation:

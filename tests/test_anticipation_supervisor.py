@@ -141,6 +141,18 @@ def test_bad_parameters_are_named():
         SupervisorParams(max_attempts=0)
 
 
+def test_parameters_come_from_the_scenario_method():
+    from diagrams.scenario import Hold, Intent, TurnTaking
+
+    prm = SupervisorParams.from_scenario(Intent(threshold=0.08, max_attempts=2), 0.05)
+    assert prm.method == "intent" and prm.threshold == 0.08 and prm.max_attempts == 2
+    assert prm.rest_z == pytest.approx(0.025)
+    assert prm.likely_threshold == Intent().likely_threshold
+    assert SupervisorParams.from_scenario(TurnTaking()).method == "turn_taking"
+    with pytest.raises(ValueError, match="not a TurnTaking or Intent method: Hold"):
+        SupervisorParams.from_scenario(Hold())
+
+
 def _observation(**kw):
     base = dict(
         t=0.0,
