@@ -284,3 +284,102 @@ def test_recorded_replay_of_20_s_stays_small():
     # a 70 s task: the empty scene plus 70 s at the measured rate
     assert res.base_mb + res.mb_per_minute * 70.0 / 60.0 < 10.0
     assert res.keyframes > 0
+
+
+def _animation(html: str) -> dict:
+    """The replay's set_animation message (path -> track name -> key frames)."""
+    import base64
+    import re
+
+    msgpack = pytest.importorskip("msgpack")
+    pattern = r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"'
+    for chunk in re.findall(pattern, html):
+        message = msgpack.unpackb(base64.b64decode(chunk), strict_map_key=False)
+        if message.get("type") == "set_animation":
+            return {
+                a["path"]: {t["name"]: [k["time"] for k in t["keys"]] for t in a["clip"]["tracks"]}
+                for a in message["animations"]
+            }
+    return {}
+
+
+def test_overlay_keys_land_in_the_visualizers_recording():
+    from pydrake.geometry import (
+        Meshcat,
+        MeshcatParams,
+        MeshcatVisualizer,
+        MeshcatVisualizerParams,
+        SceneGraph,
+    )
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    cells = square_cells(20)
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    params = MeshcatVisualizerParams(publish_period=1.0 / 30.0)
+    visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    overlay = builder.AddSystem(io.IntentOverlay(meshcat, cells, 2))
+    values = {
+        "posterior": np.full(len(cells), 1.0 / len(cells)),
+        "map_target": cells[5],
+        "gaze_ray": [0.0, 0.0, 0.5, 0.0, 0.0, -1.0],
+        "hand_position": [0.1, 0.1, 0.1],
+        "chosen_cube": [1.0],
+        "object_positions": [0.0, 0.0, 0.02, 0.1, 0.1, 0.02],
+    }
+    for name, value in values.items():
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+        builder.Connect(source.get_output_port(), overlay.GetInputPort(name))
+    simulator = Simulator(builder.Build())
+    visualizer.StartRecording(True)
+    simulator.Initialize()
+    simulator.AdvanceTo(1.0)
+    visualizer.StopRecording()
+    visualizer.PublishRecording()
+    animation = _animation(meshcat.StaticHtml())
+    # 30 frames/s (the visualizer's rate): the overlay's 10 Hz draws are every third frame
+    assert animation["/intent/map"][".position"] == list(range(0, 28, 3))
+    assert animation["/intent/chosen"][".visible"] == [0]
+    assert animation["/intent/heat"][".visible"] == [0]
+    assert animation["/intent/heat/000/<object>"][".material.opacity"] == [0]
+    assert animation["/intent/gaze"][".scale"] == list(range(0, 28, 3))
+
+
+@pytest.mark.slow
+def test_add_intent_overlay_wires_an_estimator_and_hides_the_heat_map_outside_a_reach():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from systems.abc_intent_estimator import AbcIntentEstimator, grid_abc_for
+
+    scenario = load_scenario(REPO / "scenarios/default.yaml")
+    builder = DiagramBuilder()
+    estimator = builder.AddSystem(AbcIntentEstimator(grid_abc_for(scenario), max_objects=16))
+
+    def source(value):
+        system = builder.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+        return system.get_output_port()
+
+    hand = source([-0.45, 0.25, 0.05])  # a hand at rest: no reach onset
+    builder.Connect(hand, estimator.GetInputPort("hand_position"))
+    mc = FakeMeshcat()
+    overlay = io.add_intent_overlay(
+        builder,
+        mc,
+        estimator,
+        gaze_ray=source([-0.6, 0.0, 0.6, 0.6, 0.0, -0.8]),
+        hand_position=hand,
+        chosen_cube=source([-1.0]),
+        object_positions=source(np.zeros(48)),
+        max_objects=16,
+    )
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    simulator.AdvanceTo(0.5)
+    heat = [c[3] for c in mc.timed("property", "visible") if c[1] == "/intent/heat"]
+    assert heat == [False]
+    assert opacity_calls(mc) == []
+    assert overlay.tiling.n_tiles <= 500
+    assert any(c[1] == "/intent/gaze" for c in mc.timed("transform"))
