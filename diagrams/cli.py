@@ -87,7 +87,15 @@ def _dataset(args) -> int:
 
     try:
         summary = generate_dataset(
-            scenario, args.n, args.out, args.workers, args.seed, args.chunk_size, progress
+            scenario,
+            args.n,
+            args.out,
+            args.workers,
+            args.seed,
+            args.chunk_size,
+            progress,
+            backend=args.backend,
+            address=args.address,
         )
     except ValueError as e:
         raise ScenarioError(f"--out {args.out}: {e}") from None
@@ -99,6 +107,53 @@ def _dataset(args) -> int:
         f"{VALID_DISTANCE * 100:.0f} cm from the target); {summary.resumed_chunks} chunks resumed, "
         f"{summary.computed_chunks} computed in {summary.wall_time:.1f} s; wrote {summary.out}"
     )
+    return 0
+
+
+def _experiment(args) -> int:
+    from tqdm import tqdm
+
+    from diagrams import experiment as ex
+    from diagrams.scenario import SCENARIOS_DIR
+
+    if args.runs < 1 or args.workers < 1:
+        raise ScenarioError("--runs and --workers must be at least 1")
+    methods = ex.check_methods(args.methods.split(","))
+    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    bar = tqdm(total=args.runs * len(methods), unit="run", disable=args.quiet or None)
+
+    def progress(done, total, failed):
+        bar.n = done
+        bar.set_postfix(failed=failed, refresh=False)
+        bar.refresh()
+
+    try:
+        result = ex.run_experiment(
+            scenario,
+            methods,
+            args.runs,
+            args.out,
+            args.workers,
+            args.backend,
+            args.address,
+            progress,
+        )
+    except ValueError as e:
+        raise ScenarioError(f"--out {args.out}: {e}") from None
+    finally:
+        bar.close()
+    tables = ex.write_table(result.summaries, args.out, result.wall_time)
+    figures = ex.plot_phase_diagram(result.summaries, Path(args.out) / "phase_diagram")
+    print(
+        f"runs: {result.resumed} resumed, {result.computed} computed ({args.backend}) in "
+        f"{result.wall_time:.1f} s; {result.failed} failed"
+    )
+    for method, runs in result.summaries.items():
+        ok = sum(ex.succeeded(s) for s in runs)
+        times = [s["T"] for s in runs if ex.succeeded(s) and s.get("T") is not None]
+        mean = f", T = {sum(times) / len(times):.2f} s mean" if times else ""
+        print(f"{method}: {ok} of {len(runs)} runs with every cube in the box{mean}")
+    print("wrote " + ", ".join(str(p) for p in tables + figures))
     return 0
 
 
@@ -195,6 +250,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     scenario = argparse.ArgumentParser(add_help=False, parents=[overrides])
     scenario.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
+    backend = argparse.ArgumentParser(add_help=False)
+    backend.add_argument(
+        "--backend",
+        choices=["process", "ray"],
+        default="process",
+        help="local process pool, or Ray tasks (same results for the same seeds)",
+    )
+    backend.add_argument(
+        "--address", help="Ray cluster address (default: start a local Ray of --workers CPUs)"
+    )
     sim = sub.add_parser(
         "simulate", help="simulate a scenario YAML file", parents=[overrides, quiet]
     )
@@ -207,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     ds = sub.add_parser(
         "dataset",
         help="generate the generator's reach dataset (resumable)",
-        parents=[scenario, quiet],
+        parents=[scenario, quiet, backend],
     )
     ds.add_argument("--n", type=int, default=10_000, help="reaches to generate")
     ds.add_argument("--workers", type=int, default=2, help="parallel worker processes")
@@ -215,6 +280,20 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--seed", type=int, default=0, help="seed of every draw")
     ds.add_argument("--chunk-size", type=int, default=200, help="reaches per saved chunk")
     ds.set_defaults(func=_dataset)
+    exp = sub.add_parser(
+        "experiment",
+        help="every method on the same seeded layouts: Table I and the phase diagram",
+        parents=[scenario, quiet, backend],
+    )
+    exp.add_argument("--runs", type=int, default=10, help="runs per method (run i: seed + i)")
+    exp.add_argument(
+        "--methods",
+        default="solo_human,solo_robot,turn_taking,intent",
+        help="comma-separated method names (snake case of the scenario's method tags)",
+    )
+    exp.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    exp.add_argument("--out", default="results", help="folder for runs/, the table, the figure")
+    exp.set_defaults(func=_experiment)
     tr = sub.add_parser(
         "train-surrogate", help="train the reach surrogate on a dataset", parents=[quiet]
     )

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import multiprocessing
 import os
 import pathlib
 import time
@@ -34,6 +33,7 @@ from collections.abc import Callable
 import numpy as np
 
 from diagrams import human_model
+from diagrams.parallel import imap_unordered
 from systems.human_arm_generator import (
     DEFAULT_REFERENCE,
     N_SAMPLES,
@@ -144,10 +144,8 @@ def generate_chunk(spec: DatasetSpec, k: int) -> dict[str, np.ndarray]:
 
 
 def _run_chunk(job) -> tuple[int, dict]:
-    spec, k, path = job
-    data = generate_chunk(spec, k)
-    _save_atomic(path, data)
-    return k, data
+    spec, k = job
+    return k, generate_chunk(spec, k)
 
 
 def _save_atomic(path: pathlib.Path, arrays: dict) -> None:
@@ -201,6 +199,8 @@ def generate_dataset(
     seed: int = 0,
     chunk_size: int = CHUNK_SIZE,
     progress: Callable[[int, int], None] | None = None,
+    backend: str = "process",
+    address: str | None = None,
 ) -> DatasetSummary:
     """Generates (or resumes) ``n`` reaches and writes them to ``out`` (an ``.npz``).
 
@@ -209,6 +209,9 @@ def generate_dataset(
     ``final_error`` (N,), the grid (``grid_cells``, ``grid_spacing``), the reference's kind and
     parameters (``reference``, a JSON string), the placement of the
     base frame used (``X_W_base``), the ranges and the gains; valid reaches only.
+    Chunks run in ``workers`` spawned processes, or as Ray tasks (``backend="ray"``, on the
+    cluster at ``address`` or a local instance; :mod:`diagrams.parallel`): the same data
+    either way. Each finished chunk is saved here, as it arrives.
     """
     from systems.reach_grid import reach_grid
 
@@ -246,23 +249,17 @@ def generate_dataset(
     done = sum(len(c["targets"]) for c in chunks.values())
     if progress:
         progress(done, spec.n)
-    jobs = [(spec, k, paths[k]) for k in range(spec.n_chunks) if k not in chunks]
-    if workers <= 1 or len(jobs) <= 1:
+    jobs = [(spec, k) for k in range(spec.n_chunks) if k not in chunks]
+    if backend == "process" and (workers <= 1 or len(jobs) <= 1):
         results = map(_run_chunk, jobs)
-        pool = None
     else:
-        pool = multiprocessing.get_context("spawn").Pool(min(workers, len(jobs)))
-        results = pool.imap_unordered(_run_chunk, jobs)
-    try:
-        for k, data in results:
-            chunks[k] = data
-            done += len(data["targets"])
-            if progress:
-                progress(done, spec.n)
-    finally:
-        if pool is not None:
-            pool.terminate()
-            pool.join()
+        results = imap_unordered(_run_chunk, jobs, workers, backend, address)
+    for k, data in results:
+        _save_atomic(paths[k], data)
+        chunks[k] = data
+        done += len(data["targets"])
+        if progress:
+            progress(done, spec.n)
 
     merged = {
         key: np.concatenate([chunks[k][key] for k in range(spec.n_chunks)]) for key in chunks[0]
