@@ -606,11 +606,25 @@ def _origin_and_end(summary: dict) -> tuple[float, float]:
 
 def plot_phase_diagram(summaries: dict[str, list[dict]], path) -> list[Path]:
     """The paper's Fig. 5: one row per method (its best run), human and robot lanes,
-    colour-coded reach/transport/retreat blocks labelled with their durations; PNG and SVG."""
+    colour-coded reach/transport/retreat blocks labelled with their durations; PNG and SVG
+    (``path`` with either suffix; SVG text kept as text)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    paths = [path.with_suffix(".png"), path.with_suffix(".svg")]
+    with plt.rc_context({"svg.fonttype": "none"}):
+        fig = _draw_phase_diagram(summaries, plt)
+        for p in paths:
+            fig.savefig(p, dpi=150)
+    plt.close(fig)
+    return paths
+
+
+def _draw_phase_diagram(summaries: dict[str, list[dict]], plt):
     from matplotlib.patches import Patch
 
     methods = list(summaries)
@@ -671,10 +685,4 @@ def plot_phase_diagram(summaries: dict[str, list[dict]], path) -> list[Path]:
         fontsize=8,
     )
     fig.tight_layout(rect=(0, 0, 1, 0.95))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    paths = [path.with_suffix(".png"), path.with_suffix(".svg")]
-    for p in paths:
-        fig.savefig(p, dpi=150)
-    plt.close(fig)
-    return paths
+    return fig

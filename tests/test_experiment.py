@@ -1,0 +1,312 @@
+"""``hrc experiment``: paired seeded runs, resuming, failures kept, Ray = processes, Table I,
+the phase diagram, and the statistics on hand-computed examples."""
+
+import dataclasses as dc
+import json
+import math
+import subprocess
+import sys
+import typing
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from diagrams import experiment as ex
+from diagrams import scenario as scenario_module
+from diagrams.scenario import Hold, SoloRobot, load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO = REPO / "scenarios/test_experiment_4.yaml"
+# The methods the end-to-end test runs; adding one here is the only change a new method needs.
+METHODS = ("solo_robot",)
+RUNS = 2
+
+
+def _hrc(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "diagrams.cli", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+
+
+def _experiment(out):
+    return _hrc(
+        "experiment",
+        "--scenario",
+        str(SCENARIO),
+        "--runs",
+        str(RUNS),
+        "--methods",
+        ",".join(METHODS),
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--quiet",
+    )
+
+
+@pytest.fixture(scope="module")
+def experiment_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("experiment")
+    result = _experiment(out)
+    assert result.returncode == 0, result.stderr
+    return out, result.stdout
+
+
+def _comparable(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k not in ("wall_time", "real_time_factor")}
+
+
+# ------------------------------------------------------------------------ end to end
+
+
+def test_experiment_writes_the_table_and_the_figure_with_every_method(experiment_dir):
+    out, stdout = experiment_dir
+    assert f"0 resumed, {RUNS * len(METHODS)} computed" in stdout
+    table = json.loads((out / "table1.json").read_text())
+    assert list(table["methods"]) == list(METHODS)
+    for method in METHODS:
+        row = table["methods"][method]
+        assert (row["runs"], row["success"], row["failed"]) == (RUNS, RUNS, [])
+        t = row["metrics"]["T"]
+        assert t["n"] == RUNS and math.isfinite(t["mean"]) and t["mean"] > 0
+        assert math.isfinite(t["std"])
+        assert row["metrics"]["min_separation"]["mean"] > 0
+        for i in range(RUNS):
+            summary = json.loads(ex.run_path(out, method, i).read_text())
+            assert (summary["run"], summary["seed"], summary["method"]) == (i, i, method)
+            assert summary["cubes_in_box"] == 4
+    text = (out / "table1.md").read_text()
+    for method in METHODS:
+        assert f"**{method}**" in text
+    assert "64.55 ± 1.33" in text  # the paper's solo robot time beside ours
+    svg = (out / "phase_diagram.svg").read_text()
+    assert (out / "phase_diagram.png").stat().st_size > 10_000
+    for method in METHODS:
+        assert f"{method}: run" in svg
+    for phase in ("reach", "transport", "retreat"):
+        assert phase in svg
+
+
+def test_paired_runs_use_one_layout_per_run_index(experiment_dir):
+    out, _ = experiment_dir
+    for method in METHODS:
+        seeds = [json.loads(ex.run_path(out, method, i).read_text())["seed"] for i in range(RUNS)]
+        assert seeds == [load_scenario(SCENARIO).seed + i for i in range(RUNS)]
+    a = json.loads(ex.run_path(out, METHODS[0], 0).read_text())
+    b = json.loads(ex.run_path(out, METHODS[0], 1).read_text())
+    assert a["T"] != b["T"]  # two layouts, two task times
+
+
+def test_a_second_invocation_resumes_every_run(experiment_dir):
+    out, _ = experiment_dir
+    before = {m: ex.run_path(out, m, 0).read_text() for m in METHODS}
+    result = _experiment(out)
+    assert result.returncode == 0, result.stderr
+    assert f"{RUNS * len(METHODS)} resumed, 0 computed" in result.stdout
+    assert {m: ex.run_path(out, m, 0).read_text() for m in METHODS} == before
+
+
+def test_another_scenario_in_the_same_folder_is_refused(experiment_dir):
+    out, _ = experiment_dir
+    result = _hrc(
+        "experiment", "--scenario", str(SCENARIO), "--set", "duration=25", "--runs", "1",
+        "--methods", METHODS[0], "--out", str(out), "--quiet",
+    )  # fmt: skip
+    assert result.returncode == 2
+    assert "holds runs of another scenario" in result.stderr
+
+
+def test_a_timed_out_run_is_reported_not_dropped(tmp_path):
+    scenario = load_scenario(SCENARIO, ["duration=1"])
+    result = ex.run_experiment(scenario, ["solo_robot"], 1, tmp_path, workers=1)
+    assert (result.computed, result.failed) == (1, 1)
+    summary = result.summaries["solo_robot"][0]
+    assert summary["success"] is False and summary["T"] is None
+    assert summary["failure"].startswith("timeout")
+    ex.write_table(result.summaries, tmp_path)
+    table = json.loads((tmp_path / "table1.json").read_text())
+    row = table["methods"]["solo_robot"]
+    assert (row["runs"], row["success"]) == (1, 0)
+    assert row["failed"][0]["failure"].startswith("timeout")
+    assert row["metrics"]["T"]["mean"] is None  # NaN in the table, null in the JSON
+    assert "solo_robot run 0 (seed 0): timeout" in (tmp_path / "table1.md").read_text()
+
+
+def test_an_exception_becomes_a_failed_summary_with_its_traceback():
+    from pydrake.common.yaml import yaml_dump_typed
+
+    scenario = load_scenario(SCENARIO)
+    scenario.robot.tcp_speed = 50.0  # rejected by the validation inside the run
+    result = ex.run_one((yaml_dump_typed(scenario), "solo_robot", 3))
+    summary = result["summary"]
+    assert (summary["success"], summary["run"], summary["seed"]) == (False, 3, 3)
+    assert summary["error"] and "ScenarioError" in summary["failure"]
+    assert "robot.tcp_speed" in result["traceback"] and "Traceback" in result["traceback"]
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_backend_gives_the_process_backends_summaries(experiment_dir, local_ray, tmp_path):
+    out, _ = experiment_dir
+    scenario = load_scenario(SCENARIO)
+    result = ex.run_experiment(scenario, METHODS, RUNS, tmp_path, backend="ray")
+    assert result.computed == RUNS * len(METHODS)
+    for method in METHODS:
+        for i in range(RUNS):
+            process = json.loads(ex.run_path(out, method, i).read_text())
+            assert _comparable(result.summaries[method][i]) == _comparable(process)
+
+
+def test_dataset_on_ray_matches_the_process_pool(local_ray, tmp_path):
+    from diagrams import dataset
+
+    scenario = load_scenario(REPO / "scenarios/default.yaml")
+    a = dataset.generate_dataset(scenario, 6, tmp_path / "p.npz", workers=2, chunk_size=3)
+    b = dataset.generate_dataset(
+        scenario, 6, tmp_path / "r.npz", workers=2, chunk_size=3, backend="ray"
+    )
+    assert (a.computed_chunks, b.computed_chunks) == (2, 2)
+    with np.load(a.out) as x, np.load(b.out) as y:
+        assert x.files == y.files
+        for key in x.files:
+            np.testing.assert_array_equal(x[key], y[key], err_msg=key)
+
+
+# -------------------------------------------------------------------------- methods
+
+
+def test_methods_are_found_by_their_snake_case_class_name(monkeypatch):
+    assert {"hold", "scripted", "solo_robot"} <= set(ex.method_classes())
+    with pytest.raises(scenario_module.ScenarioError, match="unknown method.*nope.*solo_robot"):
+        ex.check_methods(["solo_robot", "nope"])
+
+    @dc.dataclass
+    class TurnTaking:
+        gap: float = 0.5
+
+    union = typing.Union[Hold, SoloRobot, TurnTaking]  # noqa: UP007 (as the scenario's union)
+    monkeypatch.setattr(scenario_module, "SupervisorMethod", union)
+    assert ex.method_classes()["turn_taking"] is TurnTaking
+    assert ex.check_methods(["turn_taking", "solo_robot"]) == ["turn_taking", "solo_robot"]
+
+
+def test_the_method_replaces_the_scenarios_and_keeps_its_own_parameters():
+    base = load_scenario(SCENARIO)
+    base.supervisor.method = SoloRobot(max_attempts=5)
+    same = ex.run_scenario(base, "solo_robot", 2)
+    assert same.supervisor.method == SoloRobot(max_attempts=5) and same.seed == base.seed + 2
+    other = ex.run_scenario(base, "hold", 1)
+    assert isinstance(other.supervisor.method, Hold) and other.seed == base.seed + 1
+    assert base.seed == load_scenario(SCENARIO).seed  # the base is left as it was
+
+
+# ----------------------------------------------------------------------- statistics
+
+
+def test_betainc_matches_closed_forms():
+    for x in (0.1, 0.37, 0.8):
+        assert ex.betainc(1, 1, x) == pytest.approx(x, abs=1e-12)
+        assert ex.betainc(3, 1, x) == pytest.approx(x**3, abs=1e-12)
+        assert ex.betainc(1, 4, x) == pytest.approx(1 - (1 - x) ** 4, abs=1e-12)
+        assert ex.betainc(2.5, 0.5, x) == pytest.approx(1 - ex.betainc(0.5, 2.5, 1 - x), abs=1e-12)
+
+
+def test_paired_t_p_values_match_closed_forms_and_the_textbook():
+    # df = 2: P(|T| > t) = 1 - t / sqrt(t^2 + 2). d = [1, 2, 6]: mean 3, sd sqrt(7).
+    t, df, p = ex.paired_t([1.0, 2.0, 6.0])
+    assert t == pytest.approx(3 / (math.sqrt(7) / math.sqrt(3)))
+    assert df == 2
+    assert p == pytest.approx(1 - t / math.sqrt(t * t + 2), abs=1e-12)
+    # df = 1 (Cauchy): P(|T| > t) = 1 - 2 atan(t) / pi. d = [1, 3]: t = 2 / (sqrt(2)/sqrt(2)) = 2.
+    t, df, p = ex.paired_t([1.0, 3.0])
+    assert (t, df) == (pytest.approx(2.0), 1)
+    assert p == pytest.approx(1 - 2 * math.atan(2.0) / math.pi, abs=1e-12)
+    # Tables: t = 2.228 at 10 degrees of freedom is the two-sided 5 % point.
+    assert ex.betainc(5.0, 0.5, 10 / (10 + 2.228**2)) == pytest.approx(0.05, abs=2e-4)
+
+
+def test_exact_wilcoxon_p_values_counted_by_hand():
+    # n = 5, all positive: W+ = 15, the one most extreme of 32 sign patterns, two-sided 2/32.
+    assert ex.wilcoxon_signed_rank([0.5, 1, 2, 3, 4]) == (15.0, 5, pytest.approx(2 / 32))
+    # One rank-2 difference negative: W+ = 13; W+ >= 13 in 3 of 32 patterns -> p = 6/32.
+    assert ex.wilcoxon_signed_rank([1, -2, 3, 4, 5]) == (13.0, 5, pytest.approx(6 / 32))
+    # Zeros are dropped: the same as n = 5 all positive.
+    assert ex.wilcoxon_signed_rank([0, 1, 2, 3, 4, 5])[1:] == (5, pytest.approx(2 / 32))
+    # Ties: |d| = 1, 1, 1, 2 -> midranks 2, 2, 2, 4; W+ = 8; W+ >= 8 in 4 of 16 -> p = 0.5.
+    assert ex.wilcoxon_signed_rank([1, 1, -1, 2]) == (8.0, 4, pytest.approx(0.5))
+    assert ex.wilcoxon_signed_rank([0, 0]) == (0.0, 0, 1.0)
+
+
+# ---------------------------------------------------------------------------- table
+
+
+def _summary(run, T, FD=None, **extra):
+    s = {"run": run, "seed": run, "success": T is not None, "T": T, "cubes": 4}
+    s["cubes_in_box"] = 4 if T is not None else 2
+    if FD is not None:
+        s["FD"] = FD
+    if T is None:
+        s["failure"] = "timeout: 2 of 4 cubes rest in the box after 60.0 s"
+    return {**s, **extra}
+
+
+def test_table_of_handcrafted_summaries():
+    summaries = {
+        "intent": [
+            _summary(0, 30.0, -3.0, conflicts=0, min_separation=0.2),
+            _summary(1, 34.0, -2.0, conflicts=0, min_separation=0.1),
+            _summary(2, 32.0, -2.5, conflicts=0, min_separation=0.3),
+        ],
+        "turn_taking": [
+            _summary(0, 40.0, -1.0, conflicts=1),
+            _summary(1, 41.0, -0.5, conflicts=0),
+            _summary(2, None),  # a timeout: no T, no FD, no metric keys at all
+        ],
+    }
+    table = ex.aggregate(summaries)
+    intent, turn = table["methods"]["intent"], table["methods"]["turn_taking"]
+    assert intent["metrics"]["T"] == pytest.approx(
+        {"mean": 32.0, "std": 2.0, "n": 3, "min": 30.0, "max": 34.0}
+    )
+    assert math.isnan(intent["metrics"]["H_IDLE"]["mean"])  # never reported: absent
+    assert (turn["success"], turn["metrics"]["T"]["n"]) == (2, 2)
+    assert turn["failed"] == [
+        {"run": 2, "seed": 2, "failure": "timeout: 2 of 4 cubes rest in the box after 60.0 s"}
+    ]
+    paired = table["paired"]["T"]  # layouts 0 and 1 only: differences -10, -7
+    assert paired["n"] == 2 and paired["mean_difference"] == pytest.approx(-8.5)
+    assert paired["wilcoxon_w_plus"] == 0.0 and paired["p_wilcoxon"] == pytest.approx(0.5)
+    results = {c["check"]: c["result"] for c in table["checks"]}
+    assert results["FD: intent < turn-taking"] == "pass"
+    assert results["zero same-cube conflicts in intent"] == "pass"
+    assert results["every run ends with every cube in the box"] == "FAIL"
+    assert results["T: intent < turn-taking < solo human < solo robot"] == "not run"
+    text = ex.format_table(table, wall_time=12.5)
+    assert (
+        "| T, task time (s) | 32.00 ± 2.00 | 36.49 ± 2.78 | 40.50 ± 0.71 | 40.69 ± 6.68 |" in text
+    )
+    assert "| H-IDLE (share of T) | NaN |  | NaN |  |" in text
+    assert "- turn_taking run 2 (seed 2): timeout" in text
+    assert "| T | 2 | -8.500 |" in text
+    assert "12.5 s" in text
+
+
+def test_missing_methods_and_metrics_never_crash(tmp_path):
+    summaries = {"solo_robot": [None, {"T": None, "success": False}], "hold": []}
+    paths = ex.write_table(summaries, tmp_path)
+    assert all(p.exists() for p in paths)
+    assert "not run (needs both intent and turn_taking)" in paths[0].read_text()
+    figures = ex.plot_phase_diagram(summaries, tmp_path / "fig")
+    assert [p.suffix for p in figures] == [".png", ".svg"]
