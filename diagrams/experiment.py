@@ -29,6 +29,7 @@ function, evaluated here by its continued fraction; scipy is not a dependency).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses as dc
 import json
@@ -221,23 +222,30 @@ def run_experiment(
     done = resumed
     if progress:
         progress(done, total, failed)
-    for result in imap_unordered(run_one, jobs, workers, backend, address):
-        summary = result["summary"]
-        path = run_path(out, summary["method"], summary["run"])
-        path.parent.mkdir(parents=True, exist_ok=True)
-        trace = path.with_name("traceback.txt")
-        if result["traceback"]:
-            trace.write_text(result["traceback"])
-            summary["traceback"] = str(trace)
-        elif trace.exists():
-            trace.unlink()
-        _write_atomic(path, json.dumps(summary, indent=2) + "\n")
-        summaries[summary["method"]][summary["run"]] = summary
-        done += 1
-        failed += not summary.get("success")
-        if progress:
-            progress(done, total, failed)
+    results = contextlib.closing(imap_unordered(run_one, jobs, workers, backend, address))
+    with results as finished:  # an interrupt stops the workers at once
+        for result in finished:
+            _record(out, result, summaries)
+            done += 1
+            failed += not result["summary"].get("success")
+            if progress:
+                progress(done, total, failed)
     return ExperimentResult(summaries, resumed, len(jobs), failed, time.perf_counter() - t0, out)
+
+
+def _record(out: Path, result: dict, summaries: dict) -> None:
+    """Writes a finished run's summary.json (and traceback.txt) and keeps its summary."""
+    summary = result["summary"]
+    path = run_path(out, summary["method"], summary["run"])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    trace = path.with_name("traceback.txt")
+    if result["traceback"]:
+        trace.write_text(result["traceback"])
+        summary["traceback"] = str(trace)
+    elif trace.exists():
+        trace.unlink()
+    _write_atomic(path, json.dumps(summary, indent=2) + "\n")
+    summaries[summary["method"]][summary["run"]] = summary
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -450,6 +458,10 @@ def checks(table: dict) -> list[dict]:
     )
     conflicts = m["intent"]["conflicts_total"] if "intent" in m else math.nan
     add("zero same-cube conflicts in intent", [conflicts], conflicts == 0, f"{conflicts}")
+    lows = [v["metrics"]["min_separation"]["min"] for v in m.values()]
+    lows = [x for x in lows if math.isfinite(x)]
+    low = min(lows, default=math.nan)
+    add("hand-robot separation >= 10 cm in every run", [low], low >= 0.10, f"min {low:.3f} m")
     runs = sum(v["runs"] for v in m.values())
     ok = sum(v["success"] for v in m.values())
     add("every run ends with every cube in the box", [runs], ok == runs, f"{ok} of {runs} runs")
