@@ -35,6 +35,8 @@ def main() -> None:
         for name, start, end, _cube in summary["phases"]["human"]:
             durations[name].append(end - start)
         state = "ok" if summary["success"] else summary.get("failure", "failed")
+        carried = [c for name, _s, _e, c in summary["phases"]["human"] if name == "transport"]
+        state += f", {len(carried)} transports"
         print(f"seed {seed}: T = {T} s, {summary['cubes_in_box']} cubes in the box ({state}), "
               f"real-time factor {summary['real_time_factor']:.2f}")  # fmt: skip
     t = np.array(times)

@@ -54,15 +54,37 @@ def behaviour_of(scenario) -> HumanBehaviour:
     )
 
 
+def release_heights(scenario, box: packing_task.BoxRegion, behaviour: HumanBehaviour):
+    """Per box slot, the lowest hand height (at most 12 cm above the drop height) the person's
+    arm reaches over it, by Drake IK: a far slot is let go from higher up."""
+    s = scenario.scene
+    X = layout.human_base_pose(scenario)
+    home = np.asarray(scenario.human.home_posture, dtype=float)
+    heights = []
+    for slot in box.slots(s.cube_size, max(s.cube_count, 1)):
+        z = slot[2] + behaviour.drop_height
+        for dz in np.arange(0.0, 0.121, 0.01):
+            ok, _, _ = human_model.human_hand_ik(
+                [slot[0], slot[1], z + dz], X, scenario.human.height, home, 0.003
+            )
+            if ok:
+                break
+        heights.append(z + dz)
+    return np.asarray(heights)
+
+
 def simulated_human_core(scenario) -> SimulatedHumanCore:
     """The person's decision core for ``scenario`` (seeded by the scenario's seed)."""
+    box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
+    behaviour = behaviour_of(scenario)
     return SimulatedHumanCore(
         home_hand_position(scenario),
-        packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL),
+        box,
         scenario.scene.cube_size,
         scenario.scene.cube_count,
         seed=scenario.seed,
-        behaviour=behaviour_of(scenario),
+        behaviour=behaviour,
+        release_heights=release_heights(scenario, box, behaviour),
     )
 
 

@@ -16,9 +16,10 @@ is a different, human-like motion family (facts.md, "Human motion"):
   ``bow * 4 u (1 - u)`` to the left of the direction of motion (negative: to the right)
   (Atkeson & Hollerbach 1985). The lift is 3-10 cm, at most half the reach's horizontal
   distance (a short reach down to a cube does not climb over it). A movement into or out of the
-  box adds a ``hump``, ``hump (1 - (2u - 1)^4)``: it rises steeply at the start, stays level
-  through the middle and falls steeply at the end, so a held cube clears the box's rim and is
-  lowered into (or lifted out of) the box instead of crossing its wall.
+  box adds a ``hump``, ``hump (1 - (2u - 1)^4)``, and eases the horizontal motion in and out
+  (smoothstep in ``u``): the hand rises first, crosses at height and is over its place before
+  it goes down, so a held cube clears the box's rim and is lowered into (or lifted out of) the
+  box instead of crossing its wall.
 * **Duration**: ``D = (d0 + k |target - start|) * exp(N(0, cv^2))`` clipped to 0.6-1.1 s, so
   it grows with the distance (0.62 s for 10 cm, about 1.0 s for 43 cm).
 * **Variability**: every trial draws its own peak time, lift, bow, duration and an endpoint
@@ -100,12 +101,22 @@ class HumanReach:
         lift = self.lift * _LIFT_GAIN * u**2 * (1.0 - u) ** 3
         dlift = self.lift * _LIFT_GAIN * u * (1.0 - u) ** 2 * (2.0 - 5.0 * u)
         bow, dbow = self.bow * 4.0 * u * (1.0 - u), self.bow * 4.0 * (1.0 - 2.0 * u)
+        if self.hump == 0.0:
+            return (
+                self.start + u * delta + lift * up + bow * left,
+                delta + dlift * up + dbow * left,
+            )
         w = 2.0 * u - 1.0
         lift = lift + self.hump * (1.0 - w**4)
         dlift = dlift - self.hump * 8.0 * w**3
+        # Over the box the horizontal motion eases in and out (smoothstep), so the hand rises
+        # before it moves across and is over its place before it goes down.
+        horizontal = delta * np.array([1.0, 1.0, 0.0])
+        vertical = delta - horizontal
+        s, ds = u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u)
         return (
-            self.start + u * delta + lift * up + bow * left,
-            delta + dlift * up + dbow * left,
+            self.start + s * horizontal + u * vertical + lift * up + bow * left,
+            ds * horizontal + vertical + dlift * up + dbow * left,
         )
 
     @functools.cached_property

@@ -119,6 +119,8 @@ class SimulatedHumanCore:
         cube_count: how many cubes there are.
         seed: the seed of every draw.
         behaviour: :class:`HumanBehaviour`.
+        release_heights: per slot of ``box.slots`` (in that order), the lowest height the hand
+            reaches over it (None: every slot at ``drop_height`` above its place).
     """
 
     def __init__(
@@ -129,6 +131,7 @@ class SimulatedHumanCore:
         cube_count: int,
         seed: int = 0,
         behaviour: HumanBehaviour | None = None,
+        release_heights=None,
     ):
         self.home = np.asarray(home_hand, dtype=float).reshape(3)
         self.box = box
@@ -143,6 +146,11 @@ class SimulatedHumanCore:
             idx = np.arange(layer * self.per_layer, (layer + 1) * self.per_layer)
             order.extend(idx[np.argsort(np.linalg.norm(slots[idx, :2] - self.home[:2], axis=1))])
         self.slots = slots[order]
+        # The hand lets go drop_height above a slot, or higher where the arm cannot reach lower.
+        low = self.slots[:, 2] + self.behaviour.drop_height
+        if release_heights is not None:
+            low = np.maximum(low, np.asarray(release_heights, dtype=float)[order])
+        self.release_z = low
         self.state_size = _GIVEN_UP + self.n
 
     # ------------------------------------------------------------------------ state
@@ -237,7 +245,7 @@ class SimulatedHumanCore:
         if k is None:
             c = self.box.center
             return np.array([c[0], c[1], self.box.rim_z + self.cube_size])
-        return self.slots[k] + np.array([0.0, 0.0, self.behaviour.drop_height])
+        return np.array([self.slots[k, 0], self.slots[k, 1], self.release_z[k]])
 
     def _hump(self, point) -> float:
         """The hump that takes a held cube over the box's rim from or to ``point``."""

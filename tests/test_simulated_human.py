@@ -1,0 +1,250 @@
+"""The simulated person: choice, gaze and commitment, waiting at the box, re-targeting, and a
+whole solo run on a 6-cube scene (tracking, phase segmentation, every cube packed)."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from diagrams import human_side, scene_models
+from diagrams.collaboration import MakeCollaborationDiagram
+from diagrams.scenario import load_scenario
+from systems import packing_task as task
+from systems.phase_segmenter import transition_errors
+from systems.simulated_human import (
+    M_FIXATE,
+    M_GRASP,
+    M_IDLE,
+    M_REACH,
+    M_TRANSPORT,
+    HumanBehaviour,
+    SimulatedHuman,
+    SimulatedHumanCore,
+    mode_name,
+)
+
+HOME = np.array([-0.47, 0.26, 0.06])
+BOX = task.BoxRegion((-0.05, 0.48), 0.0, (0.26, 0.26), 0.008, 0.108)
+CUBES = np.array([[-0.30, 0.20, 0.0225], [-0.20, 0.00, 0.0225], [-0.05, -0.15, 0.0225]])
+FAR_TOOL = np.array([0.12, -0.13, 0.42])
+
+
+def robot(phase=task.IDLE, cube=-1, held=-1):
+    return np.array([phase, cube, 0.0, 1.0 if phase == task.IDLE else 0.0, held, 0.0])
+
+
+def core(seed=0, **kw):
+    return SimulatedHumanCore(HOME, BOX, 0.045, len(CUBES), seed, HumanBehaviour(**kw))
+
+
+def run_core(c, x, t0, t1, status=None, cubes=CUBES, attached=-1, tool=FAR_TOOL, dt=0.01):
+    status = robot() if status is None else status
+    for t in np.arange(t0, t1, dt):
+        x = c.step(x, float(t), status, cubes, attached, tool)
+    return x
+
+
+def test_committed_cube_is_the_gazed_cube_and_the_reach_aims_at_it():
+    c = core()
+    x = c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL)
+    assert mode_name(x) == "fixate"
+    cube = c.committed_cube(x)
+    assert 0 <= cube < len(CUBES)
+    fixation = x[7:10]  # the fixation point: the committed cube
+    np.testing.assert_allclose(fixation, CUBES[cube])
+    lead = x[13]
+    assert 0.4 <= lead <= 0.7  # gaze leads the hand by the drawn time
+    x = run_core(c, x, 0.01, lead - 0.02)
+    assert c.mode(x) == M_FIXATE  # the hand has not moved yet
+    np.testing.assert_allclose(c.reference(x, lead - 0.02)[0], HOME, atol=1e-9)
+    x = run_core(c, x, lead - 0.01, lead + 0.02)
+    assert c.mode(x) == M_REACH
+    reach, _ = c.reach_of(x)
+    np.testing.assert_allclose(reach.aim, CUBES[cube])
+    assert c.committed_cube(x) == cube and c.status(x)[task.STATUS_PHASE] == task.REACH
+
+
+def test_choices_are_seeded_and_prefer_near_cubes():
+    picks = [c.committed_cube(c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL))
+             for c in (core(seed) for seed in range(40))]  # fmt: skip
+    assert picks == [
+        c.committed_cube(c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL))
+        for c in (core(seed) for seed in range(40))
+    ]
+    counts = np.bincount(picks, minlength=3)
+    # Distances from home: 0.09, 0.37, 0.57 m; weights exp(-d / 0.1).
+    assert counts[0] > counts[1] >= counts[2]
+
+
+@pytest.mark.parametrize(
+    "status, tool, excluded",
+    [
+        (robot(task.REACH, cube=0), FAR_TOOL, 0),  # the robot approaches cube 0
+        (robot(task.TRANSPORT, held=0), FAR_TOOL, 0),  # the robot holds cube 0
+        (robot(), CUBES[0] + [0.0, 0.0, 0.15], 0),  # its tool 15 cm above cube 0
+    ],
+)
+def test_never_commits_to_a_cube_the_robot_holds_approaches_or_is_near(status, tool, excluded):
+    for seed in range(20):
+        c = core(seed)
+        x = c.step(c.initial_state(), 0.0, status, CUBES, -1, tool)
+        assert c.committed_cube(x) not in (excluded, -1)
+
+
+def test_waits_when_nothing_may_be_taken():
+    c = core()
+    cubes = CUBES[:1]
+    c = SimulatedHumanCore(HOME, BOX, 0.045, 1, 0)
+    x = run_core(c, c.initial_state(), 0.0, 1.0, robot(task.REACH, cube=0), cubes)
+    assert c.mode(x) == M_IDLE and c.status(x)[task.STATUS_DONE] == 1.0
+
+
+def _holding(c, cube=0):
+    """A state in the grasp phase, the hand on ``cube`` (the attachment holds it)."""
+    x = c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL)
+    x[3] = cube  # _CUBE
+    t = 0.0
+    while c.mode(x) != M_GRASP:  # fixate, reach, reach's end
+        t += 0.01
+        x = c.step(x, t, robot(), CUBES, -1, FAR_TOOL)
+        assert t < 3.0
+    return x, t
+
+
+def test_waits_holding_its_cube_while_the_robot_occupies_the_box():
+    c = core()
+    x, t = _holding(c)
+    cube = int(x[3])
+    busy = robot(task.RELEASE, cube=1, held=1)
+    x = run_core(c, x, t, t + 0.9, busy, attached=cube)
+    assert c.mode(x) == M_GRASP and c.status(x)[task.STATUS_WAITING] == 1.0
+    # The robot's tool inside the box zone (retreating) still blocks it.
+    in_box = np.array([-0.05, 0.48, 0.15])
+    x = run_core(c, x, t + 0.9, t + 1.5, robot(task.RETREAT), attached=cube, tool=in_box)
+    assert c.mode(x) == M_GRASP
+    x = run_core(c, x, t + 1.5, t + 1.52, robot(), attached=cube)
+    assert c.mode(x) == M_TRANSPORT and c.status(x)[task.STATUS_WAITING] == 0.0
+    # It lets go low over a free slot of the box, clear of the rim on the way.
+    reach, _ = c.reach_of(x)
+    assert BOX.contains(reach.aim[None])[0] and reach.aim[2] < 0.06
+    path, _ = reach.path(np.linspace(0, 1, 401))
+    extent = np.abs(BOX.to_box_frame(path[:, :2])).max(axis=1)
+    # The held cube's footprint overlaps a wall: its bottom is above the rim.
+    over_wall = (extent < 0.13 + 0.008 + 0.0225) & (extent > 0.13 - 0.0225)
+    assert over_wall.any() and np.all(path[over_wall, 2] - 0.0225 > BOX.rim_z)
+
+
+def test_retargets_when_the_robot_takes_its_cube():
+    c = core()
+    x = c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL)
+    first = c.committed_cube(x)
+    x = run_core(c, x, 0.01, 0.9)  # into the reach
+    assert c.mode(x) == M_REACH
+    p_before, _ = c.reference(x, 0.9)
+    x = c.step(x, 0.9, robot(task.REACH, cube=first), CUBES, -1, FAR_TOOL)
+    assert x[11] == 1  # _RETARGETS
+    second = c.committed_cube(x)
+    assert second not in (first, -1) and c.mode(x) == M_REACH
+    reach, t0 = c.reach_of(x)
+    np.testing.assert_allclose(reach.start, p_before, atol=1e-9)
+    np.testing.assert_allclose(reach.aim, CUBES[second])
+    assert t0 == pytest.approx(0.9)
+
+
+def test_leaf_system_two_contexts_and_reinitialisation():
+    c = core()
+    builder = DiagramBuilder()
+    human = builder.AddSystem(SimulatedHuman(c))
+    for name in ("robot_status", "cube_poses", "human_attached", "robot_tool_position"):
+        builder.ExportInput(human.GetInputPort(name), name)
+    diagram = builder.Build()
+    poses = np.hstack([CUBES, np.zeros((3, 1))]).ravel()
+
+    def run(t):
+        sim = Simulator(diagram)
+        ctx = sim.get_mutable_context()
+        diagram.GetInputPort("robot_status").FixValue(ctx, robot())
+        diagram.GetInputPort("cube_poses").FixValue(ctx, poses)
+        diagram.GetInputPort("human_attached").FixValue(ctx, [-1.0])
+        diagram.GetInputPort("robot_tool_position").FixValue(ctx, FAR_TOOL)
+        sim.Initialize()
+        sim.AdvanceTo(t)
+        sub = human.GetMyContextFromRoot(ctx)
+        return sim, sub, human.GetOutputPort("hand_reference").Eval(sub).copy()
+
+    sim_a, ctx_a, ref_a = run(1.0)
+    _, ctx_b, ref_b = run(1.0)
+    np.testing.assert_allclose(ref_a, ref_b)
+    assert np.linalg.norm(ref_a - HOME) > 0.01  # it has started reaching
+    sim_a.get_mutable_context().SetTime(0.0)
+    sim_a.Initialize()
+    np.testing.assert_allclose(human.GetOutputPort("hand_reference").Eval(ctx_a), HOME, atol=1e-9)
+
+
+# ---------------------------------------------------------------- closed loop on the plant
+
+
+def _solo_run(seed):
+    """A solo_human run of the 6-cube scene sampled at 30 Hz."""
+    scenario = load_scenario("scenarios/test_solo_human_6.yaml", [f"seed={seed}"])
+    built = MakeCollaborationDiagram(scenario)
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    sim.Initialize()
+    human, plant = built.human.human, built.plant
+    h_ctx, p_ctx = human.GetMyContextFromRoot(ctx), plant.GetMyContextFromRoot(ctx)
+    hand = plant.GetFrameByName("hand", built.scene.human)
+    logger = built.logger
+    l_ctx = logger.GetMyContextFromRoot(ctx)
+    mocap = built.perception.hand_position
+    mocap_ctx = mocap.get_system().GetMyContextFromRoot(ctx)
+    errors, modes, frames = [], [], []
+    k = 0
+    while not logger.finished(l_ctx) and ctx.get_time() < scenario.duration:
+        k += 1
+        sim.AdvanceTo(k / 30.0)
+        ref = human.GetOutputPort("hand_reference").Eval(h_ctx)
+        errors.append(np.linalg.norm(ref - hand.CalcPoseInWorld(p_ctx).translation()))
+        modes.append(mode_name(h_ctx.get_discrete_state(0).get_value()))
+        frames.append(mocap.Eval(mocap_ctx).copy())
+    log = logger.read(l_ctx)
+    segmenter = human_side.segmenter_for(scenario)
+    _, starts = segmenter.run(np.array(frames))
+    phases, _ = segmenter.run(np.array(frames))
+    estimate = [[p, s, 0.0] for p, s in zip(phases, starts, strict=True)]
+    return log, np.array(errors), np.array(modes), estimate
+
+
+@pytest.fixture(scope="module")
+def solo_runs():
+    return [_solo_run(seed) for seed in (0, 1)]
+
+
+@pytest.mark.slow
+def test_solo_human_packs_every_cube_and_tracks_its_reference(solo_runs):
+    for log, errors, modes, _ in solo_runs:
+        assert log.finished and log.cubes_in_box == 6
+        cycles = [row for row in log.phases["human"] if row[0] == "transport"]
+        assert len(cycles) == 6  # one transport per cube: none fell out of the box
+        assert errors[modes == "reach"].max() < 0.01  # within 1 cm while reaching
+        assert np.quantile(errors, 0.99) < 0.01
+
+
+@pytest.mark.slow
+def test_segmenter_recovers_the_phase_boundaries(solo_runs):
+    all_errors = []
+    for log, _, _, estimate in solo_runs:
+        truth = [[row[0], row[1], row[2]] for row in log.phases["human"]]
+        all_errors.extend(transition_errors(truth, estimate))
+    all_errors = np.array(all_errors)
+    assert len(all_errors) >= 2 * 6 * 5
+    assert np.mean(all_errors <= 0.2) >= 0.95, np.round(np.sort(all_errors)[-10:], 3)
+
+
+def test_segmenter_for_the_scenario_sees_the_box_slots():
+    scenario = load_scenario("scenarios/solo_human.yaml")
+    seg = human_side.segmenter_for(scenario)
+    box = task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
+    slots = box.slots(scenario.scene.cube_size, 16) + [0, 0, 0.015]
+    assert np.all(np.linalg.norm(slots - seg.release_point, axis=1) < seg.params.release_radius)
+    np.testing.assert_allclose(seg.home, human_side.home_hand_position(scenario))
