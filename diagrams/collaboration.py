@@ -37,7 +37,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams import human_model, human_side, scene_models, ur5e_model
 from diagrams.layout import cube_layout, human_base_pose, robot_base_pose
-from diagrams.scenario import Scenario, Scripted, SoloHuman, SoloRobot
+from diagrams.scenario import Intent, Scenario, Scripted, SoloHuman, SoloRobot, TurnTaking
 from systems import packing_task
 from systems.attachment import SpatialForceAttachment, apply_collision_policy
 from systems.cube_poses import CubePoses
@@ -83,6 +83,8 @@ class CollaborationDiagram:
     human: human_side.HumanHandles | None = None  # the simulated person, where the method has one
     perception: human_side.PerceptionPorts | None = None
     segmenter: object | None = None  # the PhaseSegmenter on the mocap stream
+    supervisor: object | None = None  # the AnticipationSupervisor (TurnTaking, Intent)
+    inference: IntentHandles | None = None  # the prior and estimator (Intent)
 
 
 def add_scene(builder: DiagramBuilder, scenario: Scenario) -> SceneHandles:
@@ -251,11 +253,9 @@ def replay_script(builder: DiagramBuilder, handles: SceneHandles, scenario: Scen
     return statuses
 
 
-def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
-    """The ``SoloRobot`` method: the robot's controller packs every cube; the human holds home.
-
-    Returns the agents' status output ports and the robot's controller.
-    """
+def add_robot_controller(builder: DiagramBuilder, handles: SceneHandles, scenario, attachment):
+    """The UR5e's differential-IK controller, connected to the plant and the attachment (its
+    task command is left for the method's supervisor)."""
     plant = handles.plant
     robot = scenario.robot
     box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
@@ -278,6 +278,32 @@ def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
             robot.control_period,
         ),
     )
+    builder.Connect(cube_port, controller.GetInputPort("cube_poses"))
+    builder.Connect(
+        plant.get_state_output_port(handles.ur5e), controller.GetInputPort("robot_state")
+    )
+    builder.Connect(
+        attachment.get_attached_output_port("robot"), controller.GetInputPort("robot_attached")
+    )
+    builder.Connect(
+        controller.GetOutputPort("desired_state"), plant.get_desired_state_input_port(handles.ur5e)
+    )
+    builder.Connect(
+        controller.GetOutputPort("grasp_command"), attachment.get_grasp_input_port("robot")
+    )
+    return controller
+
+
+def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
+    """The ``SoloRobot`` method: the robot's controller packs every cube; the human holds home.
+
+    Returns the agents' status output ports and the robot's controller.
+    """
+    plant = handles.plant
+    robot = scenario.robot
+    box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
+    cube_port = cube_poses_port(builder, handles)
+    controller = add_robot_controller(builder, handles, scenario, attachment)
     supervisor = builder.AddNamedSystem(
         "solo_robot_supervisor",
         SoloRobotSupervisor(
@@ -291,21 +317,8 @@ def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
     builder.Connect(
         supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
     )
-    builder.Connect(cube_port, controller.GetInputPort("cube_poses"))
     builder.Connect(cube_port, supervisor.GetInputPort("cube_poses"))
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
-    builder.Connect(
-        plant.get_state_output_port(handles.ur5e), controller.GetInputPort("robot_state")
-    )
-    builder.Connect(
-        attachment.get_attached_output_port("robot"), controller.GetInputPort("robot_attached")
-    )
-    builder.Connect(
-        controller.GetOutputPort("desired_state"), plant.get_desired_state_input_port(handles.ur5e)
-    )
-    builder.Connect(
-        controller.GetOutputPort("grasp_command"), attachment.get_grasp_input_port("robot")
-    )
     _hold_posture(builder, plant, handles.human, scenario.human.home_posture)
     release = builder.AddSystem(ConstantVectorSource([-1.0]))
     builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("human"))
@@ -326,6 +339,102 @@ def solo_human(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
         builder, handles, scenario, attachment, robot_status, cube_poses_port(builder, handles)
     )
     return {"robot": robot_status, "human": human.status}, human
+
+
+@dc.dataclass
+class IntentHandles:
+    """The robot's inference chain (``Intent`` only)."""
+
+    prior: object  # PriorMixture
+    estimator: object  # AbcIntentEstimator
+
+
+def collaborate(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment):
+    """The ``TurnTaking`` and ``Intent`` methods: both agents pack the cubes together.
+
+    perception -> (Intent: PriorMixture -> AbcIntentEstimator) -> AnticipationSupervisor ->
+    Ur5eDifferentialIk, with the phase segmenter on the mocap stream; the supervisor sees only
+    the measurements, the estimated phase and the posterior, never the person's ground truth.
+    Returns the agents' status ports, the controller, the person, the perception ports, the
+    segmenter, the supervisor and (Intent) the inference handles.
+    """
+    from diagrams.intent_evaluation import prior_params
+    from systems.abc_intent_estimator import AbcIntentEstimator, grid_abc_for
+    from systems.anticipation_supervisor import AnticipationSupervisor, SupervisorParams
+    from systems.prior_mixture import PriorMixture
+
+    method = scenario.supervisor.method
+    s = scenario.scene
+    n = len(handles.cube_bodies)
+    cube_port = cube_poses_port(builder, handles)
+    controller = add_robot_controller(builder, handles, scenario, attachment)
+    human = human_side.add_simulated_human(
+        builder, handles, scenario, attachment, controller.GetOutputPort("status"), cube_port
+    )
+    perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
+    segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
+    box = packing_task.BoxRegion.from_scene(s, scene_models.BOX_WALL)
+    supervisor = builder.AddNamedSystem(
+        "anticipation_supervisor",
+        AnticipationSupervisor(
+            SupervisorParams.from_scenario(method, s.cube_size),
+            n,
+            box,
+            scenario.robot.base_xyz[:2],
+            scenario.robot.control_period,
+        ),
+    )
+    inference = None
+    if isinstance(method, Intent):
+        period = 1.0 / scenario.estimator.observation_rate_hz
+        abc = grid_abc_for(scenario)
+        prior = builder.AddNamedSystem(
+            "prior_mixture",
+            PriorMixture(
+                abc.grid,
+                prior_params(scenario),
+                max_objects=n,
+                table_half=np.asarray(s.table_size) / 2,
+                period=period,
+            ),
+        )
+        estimator = builder.AddNamedSystem(
+            "abc_intent_estimator",
+            AbcIntentEstimator(
+                abc,
+                max_objects=n,
+                object_radius=scenario.estimator.object_radius,
+                period=period,
+            ),
+        )
+        builder.Connect(perception.human_pose, prior.GetInputPort("human_pose"))
+        builder.Connect(perception.gaze_ray, prior.GetInputPort("gaze_ray"))
+        builder.Connect(perception.object_positions, prior.GetInputPort("object_positions"))
+        builder.Connect(perception.object_confidence, prior.GetInputPort("object_confidence"))
+        builder.Connect(
+            prior.GetOutputPort("prior_log_weights"), estimator.GetInputPort("prior_log_weights")
+        )
+        builder.Connect(perception.hand_position, estimator.GetInputPort("hand_position"))
+        builder.Connect(segmenter.GetOutputPort("reach_gate"), estimator.GetInputPort("reach_gate"))
+        builder.Connect(perception.object_positions, estimator.GetInputPort("object_positions"))
+        builder.Connect(
+            estimator.GetOutputPort("object_probabilities"),
+            supervisor.GetInputPort("object_probabilities"),
+        )
+        inference = IntentHandles(prior, estimator)
+    builder.Connect(segmenter.GetOutputPort("phase"), supervisor.GetInputPort("human_phase"))
+    builder.Connect(
+        segmenter.GetOutputPort("phase_start"), supervisor.GetInputPort("human_phase_start")
+    )
+    builder.Connect(perception.object_positions, supervisor.GetInputPort("object_positions"))
+    builder.Connect(perception.object_confidence, supervisor.GetInputPort("object_confidence"))
+    builder.Connect(perception.hand_position, supervisor.GetInputPort("hand_position"))
+    builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
+    builder.Connect(
+        supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
+    )
+    statuses = {"robot": controller.GetOutputPort("status"), "human": human.status}
+    return statuses, controller, human, perception, segmenter, supervisor, inference
 
 
 def add_task_logger(
@@ -385,9 +494,13 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
     builder = DiagramBuilder()
     handles = add_scene(builder, scenario)
     attachment = add_attachment(builder, handles, scenario)
-    controller = human = perception = segmenter = None
+    controller = human = perception = segmenter = supervisor = inference = None
     method = scenario.supervisor.method
-    if isinstance(method, Scripted):
+    if isinstance(method, TurnTaking | Intent):
+        statuses, controller, human, perception, segmenter, supervisor, inference = collaborate(
+            builder, handles, scenario, attachment
+        )
+    elif isinstance(method, Scripted):
         statuses = replay_script(builder, handles, scenario, attachment)
     elif isinstance(method, SoloRobot):
         statuses, controller = solo_robot(builder, handles, scenario, attachment)
@@ -395,7 +508,7 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
         statuses, human = solo_human(builder, handles, scenario, attachment)
     else:
         statuses = hold_home(builder, handles, scenario, attachment)
-    if human is not None:
+    if human is not None and perception is None:
         perception = human_side.add_perception(
             builder, handles, scenario, human.human, cube_poses_port(builder, handles)
         )
@@ -404,6 +517,19 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
     visualizer = None
     if meshcat is not None:
         visualizer = add_visualization(builder, handles, scenario, meshcat)
+        if inference is not None:
+            from systems.intent_overlay import add_intent_overlay
+
+            add_intent_overlay(
+                builder,
+                meshcat,
+                inference.estimator,
+                gaze_ray=perception.gaze_ray,
+                hand_position=perception.hand_position,
+                chosen_cube=supervisor.GetOutputPort("chosen_cube"),
+                object_positions=perception.object_positions,
+                max_objects=len(handles.cube_bodies),
+            )
     diagram = builder.Build()
     diagram.set_name("collaboration")
     return CollaborationDiagram(
@@ -419,6 +545,8 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
         human,
         perception,
         segmenter,
+        supervisor,
+        inference,
     )
 
 

@@ -149,7 +149,8 @@ class PhaseSegmenterCore:
 
 class PhaseSegmenter(LeafSystem):
     """The segmenter at the mocap rate: input ``hand_position`` (3, NaN for a dropout); outputs
-    ``phase`` (1, the codes of :mod:`systems.packing_task`) and ``phase_start`` (1, s).
+    ``phase`` (1, the codes of :mod:`systems.packing_task`), ``phase_start`` (1, s) and
+    ``reach_gate`` (1: 1 while idle or reaching, the estimator's gate; 0 otherwise).
 
     Frame ``k`` is the sample at ``t = k / rate``; phase starts are in simulated seconds."""
 
@@ -166,6 +167,9 @@ class PhaseSegmenter(LeafSystem):
         self.DeclareVectorOutputPort(
             "phase_start", 1, self._calc_start, prerequisites_of_calc={self.xd_ticket()}
         )
+        self.DeclareVectorOutputPort(
+            "reach_gate", 1, self._calc_gate, prerequisites_of_calc={self.xd_ticket()}
+        )
 
     def _update(self, context, discrete_state):
         s = context.get_discrete_state(self._state).get_value()
@@ -174,6 +178,10 @@ class PhaseSegmenter(LeafSystem):
 
     def _calc_phase(self, context, output: BasicVector):
         output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_PHASE))
+
+    def _calc_gate(self, context, output: BasicVector):
+        phase = int(context.get_discrete_state(self._state).GetAtIndex(_PHASE))
+        output.SetAtIndex(0, 1.0 if phase in (IDLE, REACH) else 0.0)
 
     def _calc_start(self, context, output: BasicVector):
         output.SetAtIndex(0, context.get_discrete_state(self._state).GetAtIndex(_START))
