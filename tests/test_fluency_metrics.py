@@ -1,0 +1,97 @@
+"""Fluency metrics on handcrafted phase logs whose answers are worked out by hand below."""
+
+import json
+
+import pytest
+
+from systems.fluency_metrics import cycles, fluency_metrics
+
+PHASES = ("reach", "grasp", "transport", "release", "retreat")
+HUMAN = (0.8, 0.3, 0.9, 0.2, 0.8)  # a 3.0 s pick-and-place, retreat 0.8 s
+ROBOT = (1.0, 0.4, 1.2, 0.3, 1.1)  # a 4.0 s pick-and-place
+
+
+def agent_log(starts, durations, finish):
+    """``TaskLog.phases`` rows of one agent: a cycle of ``durations`` at each start, idle
+    between (and before, from t = 0), up to ``finish``."""
+    rows, t = [], 0.0
+    for cube, start in enumerate(starts):
+        if start > t + 1e-12:
+            rows.append(["idle", t, start, -1])
+        t = start
+        for name, d in zip(PHASES, durations, strict=True):
+            rows.append([name, round(t, 9), round(t + d, 9), cube])
+            t = round(t + d, 9)
+    if finish > t + 1e-12:
+        rows.append(["idle", t, finish, -1])
+    return rows
+
+
+def test_turn_taking_log_gives_fd_of_minus_one_retreat():
+    # Human cycles [0, 3.0] and [4.3, 7.3] (retreats from 2.2 and 6.5); the robot starts at each
+    # human retreat start: [2.2, 6.2] and [6.5, 10.5]; the run ends at 10.5.
+    phases = {
+        "human": agent_log([0.0, 4.3], HUMAN, 10.5),
+        "robot": agent_log([2.2, 6.5], ROBOT, 10.5),
+    }
+    m = fluency_metrics(phases, 0.0, 10.5)
+    assert m.T == pytest.approx(10.5)
+    # 2.2 - 3.0 and 6.5 - 7.3: minus one human retreat (0.8 s).
+    assert m.FD == pytest.approx(-0.8)
+    # Robot idle 0-2.2 and 6.2-6.5 = 2.5 s over 2 cycles; human 3.0-4.3 and 7.3-10.5 = 4.5 s.
+    assert m.RI_total == pytest.approx(2.5) and m.RI == pytest.approx(1.25)
+    assert m.HI_total == pytest.approx(4.5) and m.HI == pytest.approx(2.25)
+    assert m.R_IDLE == pytest.approx(2.5 / 10.5) and m.H_IDLE == pytest.approx(4.5 / 10.5)
+    # Both active: 2.2-3.0, 4.3-6.2, 6.5-7.3 = 3.5 s.
+    assert m.C_ACT == pytest.approx(3.5 / 10.5)
+    # Delays: robot 2.2-3.0, 6.5-7.3; human 4.3-6.2 (its start at 0 has no robot cycle before).
+    assert m.F_DEL == pytest.approx((-0.8 - 0.8 - 1.9) / 10.5)
+    assert (m.robot_cycles, m.human_cycles) == (2.0, 2.0)
+
+
+def test_anticipating_log_gives_fd_of_about_minus_a_cycle():
+    # Equal 3.0 s cycles: human at 0 and 3.2, the robot 0.4 s into each human reach.
+    robot = (0.7, 0.3, 1.0, 0.2, 0.8)
+    phases = {
+        "human": agent_log([0.0, 3.2], HUMAN, 6.6),
+        "robot": agent_log([0.4, 3.6], robot, 6.6),
+    }
+    m = fluency_metrics(phases, 0.0, 6.6)
+    assert m.FD == pytest.approx(-2.6)  # 0.4 - 3.0 and 3.6 - 6.2: a cycle less 0.4 s
+    assert m.RI_total == pytest.approx(0.6) and m.RI == pytest.approx(0.3)  # 0-0.4, 3.4-3.6
+    assert m.HI_total == pytest.approx(0.6) and m.HI == pytest.approx(0.3)  # 3.0-3.2, 6.2-6.6
+    assert m.C_ACT == pytest.approx((2.6 + 0.2 + 2.6) / 6.6)
+    assert m.F_DEL == pytest.approx((-2.6 - 2.6 - 0.2) / 6.6)
+
+
+def test_solo_log_leaves_the_idle_partner_undefined_per_cycle_but_idle_throughout():
+    # The human alone, two back-to-back cycles then one more: [0, 3], [3, 6], [6.5, 9.5].
+    phases = {"human": agent_log([0.0, 3.0, 6.5], HUMAN, 9.5), "robot": [["idle", 0.0, 9.5, -1]]}
+    m = fluency_metrics(phases, 0.0, 9.5)
+    assert m.human_cycles == 3.0 and m.robot_cycles == 0.0
+    assert m.HI_total == pytest.approx(0.5) and m.HI == pytest.approx(0.5 / 3)
+    assert m.RI is None and m.RI_total == pytest.approx(9.5) and m.R_IDLE == pytest.approx(1.0)
+    assert m.C_ACT == 0.0 and m.FD is None and m.F_DEL is None
+    json.dumps(m.as_dict(), allow_nan=False)  # None, never NaN
+
+
+def test_only_the_window_counts_and_an_unfinished_run_has_no_figures():
+    # The human starts at 1.0 (first motion); its idle before that is outside T.
+    phases = {"human": agent_log([1.0], HUMAN, 4.0), "robot": [["idle", 0.0, 4.0, -1]]}
+    m = fluency_metrics(phases, 1.0, 4.0)
+    assert m.T == pytest.approx(3.0) and m.HI_total == pytest.approx(0.0)
+    assert m.H_IDLE == pytest.approx(0.0) and m.R_IDLE == pytest.approx(1.0)
+    empty = fluency_metrics(phases, 1.0, None)
+    assert all(v is None for v in empty.as_dict().values())
+    with pytest.raises(ValueError, match="no 'robot' record"):
+        fluency_metrics({"human": []}, 0.0, 1.0)
+
+
+def test_cycles_split_at_idle_and_at_a_reach_after_a_retreat_and_end_at_the_retreat():
+    rows = agent_log([0.0, 3.0], HUMAN, 7.0)
+    assert [(c.start, c.end) for c in cycles(rows)] == [(0.0, 3.0), (3.0, 6.0)]
+    # An aborted cycle (reach, retreat) is a cycle; one cut off by the window ends at its last
+    # phase.
+    rows = [["reach", 0.0, 0.5, 1], ["retreat", 0.5, 1.0, 1], ["idle", 1.0, 2.0, -1]]
+    rows += [["reach", 2.0, 2.6, 2], ["grasp", 2.6, 2.9, 2]]
+    assert [(c.start, c.end) for c in cycles(rows)] == [(0.0, 1.0), (2.0, 2.9)]
