@@ -79,6 +79,10 @@ class SceneConfig:
     )
     # Explicit cubes as rows [x, y, yaw]; empty: a seeded random layout in cube_region.
     cubes: list[list[float]] = dc.field(default_factory=list, metadata=_shape(None, 3))
+    # The box zone (box conflicts): the inner footprint grown by this margin on every side, m.
+    box_zone_margin: float = 0.08
+    # and up to this height above the table top, m.
+    box_zone_height: float = 0.30
 
 
 @dc.dataclass
@@ -118,6 +122,25 @@ class RobotConfig:
     release_dwell: float = 0.15
     # Controller (differential IK) update period, s.
     control_period: float = 0.01
+
+
+@dc.dataclass
+class SafetyConfig:
+    """Speed and separation monitoring (ISO/TS 15066) with the measured hand speed; the same
+    rule in every method (systems/safety_monitor.py)."""
+
+    # T_r: hand measured (30 Hz mocap) to the robot braking, incl. monitor and control periods, s.
+    reaction_time: float = 0.1
+    # T_s: the robot's stopping time from its speed (its braking distance is v_r T_s / 2), s.
+    stopping_time: float = 0.15
+    # C: how far the hand reaches beyond its tracked point towards the robot (fingers), m.
+    intrusion: float = 0.05
+    # Z: position uncertainty of the mocap and of the robot's links together, m.
+    uncertainty: float = 0.03
+    # Beyond S_p plus this band the robot moves at full speed; the scale falls linearly to 0 at S_p.
+    slowdown_band: float = 0.10
+    # v_r in S_p, m/s; 0: the robot's top tcp_speed (the worst case).
+    robot_speed: float = 0.0
 
 
 @dc.dataclass
@@ -240,6 +263,7 @@ class Scenario:
     scene: SceneConfig = dc.field(default_factory=SceneConfig)
     human: HumanConfig = dc.field(default_factory=HumanConfig)
     robot: RobotConfig = dc.field(default_factory=RobotConfig)
+    safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     supervisor: SupervisorConfig = dc.field(default_factory=SupervisorConfig)
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
@@ -564,6 +588,15 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
         ("robot.control_period", r.control_period, 0.001, 0.05),
     ]:
         _require(errors, lo <= value <= hi, field, f"must be in [{lo}, {hi}], got {value}")
+    for name in ("reaction_time", "stopping_time", "intrusion", "uncertainty", "slowdown_band"):
+        value = getattr(scenario.safety, name)
+        _require(errors, 0.0 <= value <= 5.0, f"safety.{name}", f"must be in [0, 5], got {value}")
+    for field, value in [
+        ("safety.robot_speed", scenario.safety.robot_speed),
+        ("scene.box_zone_margin", s.box_zone_margin),
+        ("scene.box_zone_height", s.box_zone_height),
+    ]:
+        _require(errors, 0.0 <= value <= 5.0, field, f"must be in [0, 5], got {value}")
     if isinstance(scenario.supervisor.method, SoloRobot):
         _require(
             errors,

@@ -55,14 +55,19 @@ _AGENT_HEADER = 4  # current phase, cube, start, number of closed intervals
 _NO_SEPARATION = 1e9
 
 
-def point_polyline_distance(point: np.ndarray, vertices: np.ndarray) -> float:
-    """Distance from ``point`` (3,) to the polyline through ``vertices`` (M, 3)."""
+def nearest_point_on_polyline(point: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """The point of the polyline through ``vertices`` (M >= 2, 3) nearest to ``point`` (3,)."""
     a, b = vertices[:-1], vertices[1:]
     ab = b - a
     denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
     s = np.clip(np.sum((point - a) * ab, axis=1) / denom, 0.0, 1.0)
-    d = point - (a + s[:, None] * ab)
-    return float(np.sqrt(np.min(np.sum(d * d, axis=1))))
+    nearest = a + s[:, None] * ab
+    return nearest[int(np.argmin(np.sum((point - nearest) ** 2, axis=1)))]
+
+
+def point_polyline_distance(point: np.ndarray, vertices: np.ndarray) -> float:
+    """Distance from ``point`` (3,) to the polyline through ``vertices`` (M, 3)."""
+    return float(np.linalg.norm(point - nearest_point_on_polyline(point, vertices)))
 
 
 @dc.dataclass
