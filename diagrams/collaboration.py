@@ -41,6 +41,7 @@ from diagrams.scenario import Scenario, Scripted, SoloRobot
 from systems import packing_task
 from systems.attachment import SpatialForceAttachment, apply_collision_policy
 from systems.cube_poses import CubePoses
+from systems.fluency_metrics import FluencyMetrics, fluency_metrics
 from systems.solo_robot_supervisor import SoloRobotSupervisor
 from systems.task_logger import TaskLog, TaskLogger
 from systems.ur5e_differential_ik import MotionLimits, Ur5eDifferentialIk
@@ -324,6 +325,8 @@ def add_task_logger(
             hand_frame=plant.GetFrameByName(human_model.HAND_FRAME, handles.human),
             robot_frames=[*ur5e_links, plant.GetFrameByName("tcp", handles.gripper)],
             period=scenario.robot.control_period,
+            box_zone_margin=scenario.scene.box_zone_margin,
+            box_zone_height=scenario.scene.box_zone_height,
         ),
     )
     for agent, port in statuses.items():
@@ -414,9 +417,20 @@ class SimulationResult:
         """Every cube rests in the box and both agents are home; False on a timeout."""
         return self.log is not None and self.log.finished
 
+    def metrics(self) -> FluencyMetrics | None:
+        """The fluency figures of :mod:`systems.fluency_metrics` from the log (all None on a
+        timeout); None without a log."""
+        if self.log is None:
+            return None
+        return fluency_metrics(self.log.phases, self.log.first_motion, self.log.finish_time)
+
     def summary(self) -> dict:
-        """The run's figures; ``T`` is None (``null``) when the run timed out (a failure)."""
+        """The run's figures; ``T`` is None (``null``) when the run timed out (a failure); the
+        fluency figures (``FD``, ``RI``, ``HI``, ``H_IDLE``, ...) None where undefined."""
         log = self.log
+        metrics = self.metrics()
+        fluency = {} if metrics is None else metrics.as_dict()
+        fluency.pop("T", None)  # the logger's T (rounded) is the one reported
         out = {
             "method": self.method,
             "seed": self.seed,
@@ -424,7 +438,9 @@ class SimulationResult:
             "T": None if log is None else log.T,
             "cubes_in_box": None if log is None else log.cubes_in_box,
             "cubes": len(self.cube_poses_final),
+            **fluency,
             "conflicts": 0 if log is None else log.conflicts,
+            "box_conflicts": 0 if log is None else log.box_conflicts,
             "min_separation": None if log is None else log.min_separation,
             "sim_time": self.sim_time,
             "wall_time": self.wall_time,

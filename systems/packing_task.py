@@ -91,6 +91,18 @@ class BoxRegion:
             & (p[:, 2] < self.rim_z)
         )
 
+    def in_zone(self, points: np.ndarray, margin: float, height: float) -> np.ndarray:
+        """Whether each point (N, 3) lies in the box zone: over the inner footprint grown by
+        ``margin`` on every side, and at most ``height`` above the table top (z = 0)."""
+        p = np.atleast_2d(points)
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = p[:, 0] - self.center[0], p[:, 1] - self.center[1]
+        return (
+            (np.abs(c * dx + s * dy) <= self.inner_size[0] / 2 + margin)
+            & (np.abs(c * dy - s * dx) <= self.inner_size[1] / 2 + margin)
+            & (p[:, 2] <= height)
+        )
+
     def slots_per_side(self, cube_size: float, min_gap: float = 0.3) -> int:
         """How many box-aligned cubes fit along the box's shorter side with gaps of at least
         ``min_gap`` cube sizes between them and from the walls (4 for 4.5 cm cubes in 26 cm)."""

@@ -16,9 +16,16 @@ first non-idle phase start) to ``finish_time``. A run that never finishes is a t
 
 Safety figures, sampled every period: ``min_separation``, the smallest distance from the human's
 hand point to the robot's link-axis polyline (the origins of its links from the shoulder out,
-then the gripper's tcp), m, or None without a human; ``conflicts``, the number of times both the
-hand and the tcp came within ``conflict_radius`` of the same cube (one part of the same-cube
-conflict of ``facts.md``; the commitment part needs the simulated human's gaze, a later issue).
+then the gripper's tcp), m, or None without a human; ``conflicts``, same-cube conflicts
+(``facts.md``), at most one per robot cycle (a cycle is named by its reach's start): the robot
+claims or approaches (its status phase is reach or grasp, its status cube is c) a cube c the
+human committed to (``human_committed`` is c, and became c at a logger tick before the robot's
+reach began), or both the hand and the tcp come within ``conflict_radius`` of one cube (counted
+once per such episode, and not again in a robot cycle already counted); ``box_conflicts``, the
+number of times the hand point and the tcp entered the box zone
+(:meth:`~systems.packing_task.BoxRegion.in_zone`: the inner footprint grown by
+``box_zone_margin``, up to ``box_zone_height`` above the table) together, once per overlap.
+An unconnected ``human_committed`` reads as -1 (no commitment).
 
 All records live in one discrete state vector of fixed capacity (``capacity`` intervals per agent).
 
@@ -29,6 +36,7 @@ All records live in one discrete state vector of fixed capacity (``capacity`` in
     - human_status              (6)
     - robot_attached            (1: the cube the attachment holds for the robot, or -1)
     - human_attached            (1)
+    - human_committed           (1: the cube the human committed to, or -1; optional)
     - cube_poses                (4 N: per cube [x, y, z, yaw], the true ones)
     - body_poses                (for the hand and the robot's links)
     output_ports:
@@ -49,8 +57,21 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from systems import packing_task as task
 
 AGENTS = ("robot", "human")
-_FINISHED, _FINISH_TIME, _FIRST_MOTION, _MIN_SEPARATION, _CONFLICTS, _CONFLICT_ON = range(6)
-_HEADER = 6
+(
+    _FINISHED,
+    _FINISH_TIME,
+    _FIRST_MOTION,
+    _MIN_SEPARATION,
+    _CONFLICTS,
+    _CONFLICT_ON,  # both hands near one cube at the last tick
+    _COMMIT_CUBE,  # the human's committed cube at the last tick, -1 none
+    _COMMIT_TIME,  # the tick it became that cube
+    _REACH_START,  # start of the robot's latest reach, -1 before any
+    _COUNTED_CYCLE,  # reach start of the robot cycle a conflict was counted in, -2 none
+    _BOX_CONFLICTS,
+    _BOX_ON,  # both in the box zone at the last tick
+) = range(12)
+_HEADER = 12
 _AGENT_HEADER = 4  # current phase, cube, start, number of closed intervals
 _NO_SEPARATION = 1e9
 
@@ -82,6 +103,7 @@ class TaskLog:
     phases: dict[str, list[list]]  # agent -> [[phase name, start, end, cube], ...]
     min_separation: float | None
     conflicts: int
+    box_conflicts: int = 0
 
 
 class TaskLogger(LeafSystem):
@@ -96,6 +118,8 @@ class TaskLogger(LeafSystem):
         rest_speed: a cube slower than this rests, m/s.
         conflict_radius: hand and tcp both this close to one cube is a conflict, m.
         capacity: intervals stored per agent.
+        box_zone_margin: the box zone's margin around the inner footprint, m.
+        box_zone_height: the box zone's top above the table, m.
     """
 
     def __init__(
@@ -108,9 +132,12 @@ class TaskLogger(LeafSystem):
         rest_speed: float = 0.02,
         conflict_radius: float = 0.05,
         capacity: int = 400,
+        box_zone_margin: float = 0.08,
+        box_zone_height: float = 0.30,
     ):
         super().__init__()
         self._box = box
+        self._zone = (float(box_zone_margin), float(box_zone_height))
         self._rest_speed = rest_speed
         self._conflict_radius = conflict_radius
         self._capacity = capacity
@@ -127,6 +154,7 @@ class TaskLogger(LeafSystem):
         self._attached_ports = [
             self.DeclareVectorInputPort(f"{agent}_attached", 1) for agent in AGENTS
         ]
+        self._committed = self.DeclareVectorInputPort("human_committed", 1)
         self._cube_poses = self.DeclareVectorInputPort("cube_poses", 4 * n)
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
@@ -136,6 +164,8 @@ class TaskLogger(LeafSystem):
         initial[self._cube_base + 2 * n :] = np.nan
         initial[_FIRST_MOTION] = -1.0
         initial[_MIN_SEPARATION] = _NO_SEPARATION
+        initial[_COMMIT_CUBE] = initial[_REACH_START] = -1.0
+        initial[_COUNTED_CYCLE] = -2.0
         for k in range(len(AGENTS)):
             initial[_HEADER + k * self._agent_size] = -1.0  # no phase seen yet
         self._state = self.DeclareDiscreteState(initial)
@@ -189,6 +219,7 @@ class TaskLogger(LeafSystem):
         flags, since = x[base : base + n], x[base + n : base + 2 * n]
         since[resting & (flags < 0.5)] = t
         flags[:] = resting.astype(float)
+        self._same_cube_claims(x, t, statuses[0], context)
         if self._hand is not None and self._robot:
             hand = self._point(poses, self._hand)
             chain = np.array([self._point(poses, d) for d in self._robot])
@@ -198,8 +229,13 @@ class TaskLogger(LeafSystem):
             near_tool = np.sum((positions - chain[-1]) ** 2, axis=1) < r2
             both = bool(np.any(near_hand & near_tool))
             if both and x[_CONFLICT_ON] < 0.5:
-                x[_CONFLICTS] += 1
+                self._count_conflict(x, statuses[0])
             x[_CONFLICT_ON] = 1.0 if both else 0.0
+            in_zone = self._box.in_zone(np.array([hand, chain[-1]]), *self._zone)
+            together = bool(np.all(in_zone))
+            if together and x[_BOX_ON] < 0.5:
+                x[_BOX_CONFLICTS] += 1
+            x[_BOX_ON] = 1.0 if together else 0.0
         idle = all(
             s[task.STATUS_DONE] > 0.5 and int(s[task.STATUS_PHASE]) == task.IDLE for s in statuses
         )
@@ -208,6 +244,36 @@ class TaskLogger(LeafSystem):
             ends = [s[task.STATUS_PHASE_START] for s in statuses] + list(since)
             x[_FINISH_TIME] = max(ends)
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _robot_cycle(self, x, robot_status) -> float:
+        """The robot cycle under way, named by its reach's start; -1 while idle."""
+        if int(round(robot_status[task.STATUS_PHASE])) == task.IDLE:
+            return -1.0
+        return float(x[_REACH_START])
+
+    def _count_conflict(self, x, robot_status) -> None:
+        """One more same-cube conflict, unless this robot cycle has one already."""
+        cycle = self._robot_cycle(x, robot_status)
+        if cycle < 0 or cycle != x[_COUNTED_CYCLE]:
+            x[_CONFLICTS] += 1
+            x[_COUNTED_CYCLE] = cycle
+
+    def _same_cube_claims(self, x, t: float, robot_status, context) -> None:
+        """Tracks the human's commitment and counts the robot claiming a committed cube."""
+        committed = -1
+        if self._committed.HasValue(context):
+            committed = int(round(self._committed.Eval(context)[0]))
+        if committed != int(x[_COMMIT_CUBE]):
+            x[_COMMIT_CUBE], x[_COMMIT_TIME] = committed, t
+        phase = int(round(robot_status[task.STATUS_PHASE]))
+        if phase == task.REACH:
+            x[_REACH_START] = robot_status[task.STATUS_PHASE_START]
+        cube = int(round(robot_status[task.STATUS_CUBE]))
+        claims = phase in (task.REACH, task.GRASP) and cube >= 0
+        if claims and cube == committed and x[_COMMIT_TIME] < x[_REACH_START]:
+            if x[_COUNTED_CYCLE] != x[_REACH_START]:
+                x[_CONFLICTS] += 1
+                x[_COUNTED_CYCLE] = x[_REACH_START]
 
     def _record_phase(self, x, k: int, status) -> None:
         base = _HEADER + k * self._agent_size
@@ -268,4 +334,5 @@ class TaskLogger(LeafSystem):
                 else None
             ),
             conflicts=int(x[_CONFLICTS]),
+            box_conflicts=int(x[_BOX_CONFLICTS]),
         )
