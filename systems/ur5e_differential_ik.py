@@ -27,9 +27,14 @@ slot nearest its base first (a slot is free when no cube lies in it, see
 :func:`~systems.packing_task.free_slot`).
 
 Along a segment the progress follows an online trapezoidal profile: it accelerates at
-``tcp_acceleration`` up to ``tcp_speed`` times the ``speed_scale`` input and brakes so it stops
-exactly at the end; when the scale drops the TCP slows at ``tcp_acceleration`` (a later safety
-rule drives the scale; 0 stops the robot on its path). The top speed is also lowered, every
+``tcp_acceleration`` up to ``tcp_speed`` and brakes so it stops exactly at the end. The profile
+runs on a segment clock held in the state, which advances by ``scale * dt`` each period, where
+``scale`` is the ``speed_scale`` input (the safety rule of :mod:`systems.safety_monitor`): at 0.5
+the TCP runs the same profile at half the speed (the segment takes twice as long), at 0 it holds
+its tool where it is (at once: a drop of the scale is applied immediately), and when the scale
+rises again the same segment continues from where it stopped. The applied scale rises no faster
+than ``tcp_acceleration / tcp_speed`` per second, so resuming from a stop re-accelerates the TCP
+at no more than ``tcp_acceleration``. The top speed is also lowered, every
 period, to what the joints can follow within ``joint_speed_margin`` of their speed limits (from
 the arm's Jacobian along the segment), so near the base, where the pan joint limits the TCP,
 the profile slows down smoothly instead of the IK clipping the motion. A yaw turn of 1 rad counts as
@@ -149,8 +154,9 @@ _P1 = slice(15, 18)  # segment end
     _LAST_ACTION,  # the last accepted command
     _LAST_CUBE,
     _ARRIVE_T,  # when the progress reached the segment's end, -1 before
-) = range(18, 33)
-STATE_SIZE = 33
+    _SCALE,  # the speed scale applied in the last update
+) = range(18, 34)
+STATE_SIZE = 34
 
 
 @dc.dataclass(frozen=True)
@@ -333,6 +339,7 @@ class PickPlaceController:
         x[_MODE] = M_IDLE
         x[_CUBE] = x[_SLOT] = x[_GRASP] = x[_LAST_CUBE] = x[_ARRIVE_T] = -1
         x[_LAST_ACTION] = task.NONE
+        x[_SCALE] = 1.0
         return x
 
     def desired_state(self, x: np.ndarray, t: float) -> np.ndarray:
@@ -382,7 +389,11 @@ class PickPlaceController:
         now = (X_now.translation().copy(), tool_yaw(X_now.rotation()))
         self._handle_command(x, t, command, poses, now, attached)
         self._advance_mode(x, t, poses, now, attached)
+        # A drop of the scale applies at once, a rise at most at a / v per second.
         scale = min(max(float(scale), 0.0), 1.0)
+        rise = self.limits.tcp_acceleration / self.limits.tcp_speed * self.dt
+        scale = min(scale, x[_SCALE] + rise)
+        x[_SCALE] = scale
         x[_V] = self._motion(x, now, scale)
         return x
 
@@ -527,10 +538,13 @@ class PickPlaceController:
         lim = self.limits
         if int(x[_MODE]) in _SEGMENT_MODES:
             length = self._effective_length(x)
-            vmax = min(_PLAN_SHARE * lim.tcp_speed * scale, self._feasible_speed(x, length))
-            s, sdot = trapezoid_step(x[_S], x[_SDOT], length, vmax, lim.tcp_acceleration, self.dt)
-            x[_S], x[_SDOT] = s, sdot
-            fraction = s / length if length > 1e-12 else 1.0
+            vmax = min(_PLAN_SHARE * lim.tcp_speed, self._feasible_speed(x, length))
+            clock = scale * self.dt  # the segment clock's advance this period
+            if clock > 1e-12:
+                x[_S], x[_SDOT] = trapezoid_step(
+                    x[_S], x[_SDOT], length, vmax, lim.tcp_acceleration, clock
+                )
+            fraction = x[_S] / length if length > 1e-12 else 1.0
         else:
             x[_S] = x[_SDOT] = 0.0
             fraction = 1.0

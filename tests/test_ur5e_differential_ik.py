@@ -214,3 +214,62 @@ def test_abort_before_the_grasp_returns_home_without_the_cube(controller, scenar
     assert run.attached == -1
     np.testing.assert_allclose(run.poses[3], start)
     np.testing.assert_allclose(run.log[-1][4].translation(), controller.p_home, atol=0.002)
+
+
+def _tcp_path(run) -> np.ndarray:
+    return np.array([entry[4].translation() for entry in run.log])
+
+
+def _steps_in(run, mode: str) -> int:
+    return sum(1 for entry in run.log if entry[1] == mode)
+
+
+def test_half_scale_runs_the_same_segment_at_half_the_speed_in_twice_the_time(controller, scenario):
+    runs = {}
+    for scale in (1.0, 0.5):
+        run = KinematicRun(controller, _poses(scenario), scale=scale)
+        run.run_until(np.array([task.PICK, 0]), lambda r: r.c.mode(r.x) == "descend")
+        runs[scale] = run
+    full, half = runs[1.0], runs[0.5]
+    n_full, n_half = _steps_in(full, "to_pregrasp"), _steps_in(half, "to_pregrasp")
+    assert n_half == pytest.approx(2 * n_full, abs=3)
+    speed = {k: np.linalg.norm(np.diff(_tcp_path(r), axis=0), axis=1) / DT for k, r in runs.items()}
+    assert speed[0.5].max() == pytest.approx(0.5 * speed[1.0].max(), rel=0.02)
+    # The same path: the half-speed TCP at step 2k is where the full-speed one was at step k.
+    p_full, p_half = _tcp_path(full), _tcp_path(half)
+    k = np.arange(1, n_full // 2)
+    assert np.max(np.linalg.norm(p_half[2 * k - 1] - p_full[k - 1], axis=1)) < 0.01
+    np.testing.assert_allclose(p_half[-1], p_full[-1], atol=0.002)
+
+
+def test_zero_scale_freezes_the_tool_at_once_and_resuming_completes_the_same_motion(
+    controller, scenario
+):
+    command = np.array([task.PICK, 0])
+    reference = KinematicRun(controller, _poses(scenario))
+    reference.run_until(command, lambda r: r.c.mode(r.x) == "descend")
+    run = KinematicRun(controller, _poses(scenario))
+    for _ in range(25):  # mid-segment, moving fast
+        run.step(command)
+    assert np.linalg.norm(_tcp_path(run)[-1] - _tcp_path(run)[-2]) / DT > 0.5
+    run.scale = 0.0
+    run.step(command)  # the last period's motion ends here
+    frozen = _tcp_path(run)[-1]
+    for _ in range(60):  # 0.6 s stopped: the tool stays put and the segment waits
+        run.step(command)
+    np.testing.assert_allclose(_tcp_path(run)[-60:], np.tile(frozen, (60, 1)), atol=1e-7)
+    assert run.c.mode(run.x) == "to_pregrasp"
+    run.scale = 1.0
+    resumed = len(run.log)
+    run.run_until(command, lambda r: r.c.mode(r.x) == "descend")
+    path = _tcp_path(run)
+    # It arrives where the uninterrupted run arrived, along the same straight segment ...
+    np.testing.assert_allclose(path[-1], _tcp_path(reference)[-1], atol=0.002)
+    start, end = _tcp_path(reference)[0], _tcp_path(reference)[-1]
+    u = (end - start) / np.linalg.norm(end - start)
+    off_line = path - start - np.outer((path - start) @ u, u)
+    assert np.max(np.linalg.norm(off_line, axis=1)) < 0.005
+    # ... and re-accelerates smoothly, at about tcp_acceleration (4.5 m/s^2) at most.
+    speeds = np.linalg.norm(np.diff(path[resumed - 1 :], axis=0), axis=1) / DT
+    assert np.max(np.diff(speeds)) / DT < 1.5 * 4.5
+    assert len(run.log) - resumed > _steps_in(reference, "to_pregrasp") - 25
