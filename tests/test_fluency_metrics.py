@@ -2,9 +2,12 @@
 
 import json
 
+import numpy as np
 import pytest
 
+from diagrams.collaboration import SimulationResult
 from systems.fluency_metrics import cycles, fluency_metrics
+from systems.task_logger import TaskLog
 
 PHASES = ("reach", "grasp", "transport", "release", "retreat")
 HUMAN = (0.8, 0.3, 0.9, 0.2, 0.8)  # a 3.0 s pick-and-place, retreat 0.8 s
@@ -95,3 +98,21 @@ def test_cycles_split_at_idle_and_at_a_reach_after_a_retreat_and_end_at_the_retr
     rows = [["reach", 0.0, 0.5, 1], ["retreat", 0.5, 1.0, 1], ["idle", 1.0, 2.0, -1]]
     rows += [["reach", 2.0, 2.6, 2], ["grasp", 2.6, 2.9, 2]]
     assert [(c.start, c.end) for c in cycles(rows)] == [(0.0, 1.0), (2.0, 2.9)]
+
+
+def test_summary_json_carries_the_metrics_and_box_conflicts():
+    phases = {
+        "human": agent_log([0.0, 4.3], HUMAN, 10.5),
+        "robot": agent_log([2.2, 6.5], ROBOT, 10.5),
+    }
+    log = TaskLog(True, 10.5, 0.0, 10.5, 2, phases, 0.2, 1, box_conflicts=3)
+    poses = np.zeros((2, 7))
+    summary = SimulationResult("intent", 0, 10.6, 1.0, poses, poses, log).summary()
+    text = json.dumps(summary, allow_nan=False)
+    assert json.loads(text)["FD"] == pytest.approx(-0.8)
+    assert summary["T"] == 10.5 and summary["RI"] == pytest.approx(1.25)
+    assert summary["C_ACT"] == pytest.approx(1 / 3) and summary["box_conflicts"] == 3
+    assert summary["conflicts"] == 1
+    timeout = TaskLog(False, None, 0.0, None, 1, phases, None, 0)
+    summary = SimulationResult("intent", 0, 5.0, 1.0, poses, poses, timeout).summary()
+    assert summary["FD"] is None and summary["H_IDLE"] is None and summary["box_conflicts"] == 0
