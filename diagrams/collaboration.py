@@ -320,6 +320,8 @@ def solo_robot(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenari
     )
     builder.Connect(cube_port, supervisor.GetInputPort("cube_poses"))
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
+    perception = human_side.add_perception(builder, handles, scenario, None, cube_port)
+    human_side.add_safety(builder, handles, scenario, controller, perception.hand_position)
     _hold_posture(builder, plant, handles.human, scenario.human.home_posture)
     release = builder.AddSystem(ConstantVectorSource([-1.0]))
     builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("human"))
@@ -374,6 +376,7 @@ def collaborate(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenar
     )
     perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
     segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
+    human_side.add_safety(builder, handles, scenario, controller, perception.hand_position)
     box = packing_task.BoxRegion.from_scene(s, scene_models.BOX_WALL)
     supervisor = builder.AddNamedSystem(
         "anticipation_supervisor",
@@ -439,7 +442,12 @@ def collaborate(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenar
 
 
 def add_task_logger(
-    builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment, statuses
+    builder: DiagramBuilder,
+    handles: SceneHandles,
+    scenario: Scenario,
+    attachment,
+    statuses,
+    human_committed=None,
 ):
     """The task logger, reading both agents' statuses, the attachment and the plant."""
     plant = handles.plant
@@ -463,6 +471,8 @@ def add_task_logger(
         )
     builder.Connect(plant.get_body_poses_output_port(), logger.GetInputPort("body_poses"))
     builder.Connect(cube_poses_port(builder, handles), logger.GetInputPort("cube_poses"))
+    if human_committed is not None:
+        builder.Connect(human_committed, logger.GetInputPort("human_committed"))
     return logger
 
 
@@ -516,7 +526,14 @@ def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None)
             builder, handles, scenario, human.human, cube_poses_port(builder, handles)
         )
         segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
-    logger = add_task_logger(builder, handles, scenario, attachment, statuses)
+    logger = add_task_logger(
+        builder,
+        handles,
+        scenario,
+        attachment,
+        statuses,
+        None if human is None else human.committed_cube,
+    )
     visualizer = None
     if meshcat is not None:
         visualizer = add_visualization(builder, handles, scenario, meshcat)

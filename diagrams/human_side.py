@@ -154,8 +154,9 @@ class PerceptionPorts:
     object_confidence: object  # (N)
 
 
-def add_perception(builder, handles, scenario, human: SimulatedHuman, cube_poses):
-    """The sensors (seeded by the scenario's seed) on the plant and the person's gaze."""
+def add_perception(builder, handles, scenario, human: SimulatedHuman | None, cube_poses):
+    """The sensors (seeded by the scenario's seed) on the plant and the person's gaze (none
+    without a simulated person: ``gaze_ray`` is None then)."""
     plant, rate, seed = handles.plant, scenario.estimator.observation_rate_hz, scenario.seed
     person = handles.human
     points = frame_positions(
@@ -181,10 +182,12 @@ def add_perception(builder, handles, scenario, human: SimulatedHuman, cube_poses
 
     mocap = builder.AddNamedSystem("mocap", MocapHand(seed))
     builder.Connect(select([0, 1, 2], "hand_point"), mocap.GetInputPort("hand_position"))
-    gaze = builder.AddNamedSystem("gaze_tracker", GazeTracker(seed, rate))
-    builder.Connect(select([3, 4, 5], "eye_point"), gaze.GetInputPort("eye"))
-    builder.Connect(human.GetOutputPort("fixation_point"), gaze.GetInputPort("fixation_point"))
-    builder.Connect(human.GetOutputPort("fixation_id"), gaze.GetInputPort("fixation_id"))
+    gaze = None
+    if human is not None:
+        gaze = builder.AddNamedSystem("gaze_tracker", GazeTracker(seed, rate))
+        builder.Connect(select([3, 4, 5], "eye_point"), gaze.GetInputPort("eye"))
+        builder.Connect(human.GetOutputPort("fixation_point"), gaze.GetInputPort("fixation_point"))
+        builder.Connect(human.GetOutputPort("fixation_id"), gaze.GetInputPort("fixation_id"))
     torso = builder.AddNamedSystem("torso_tracker", TorsoTracker(seed, rate))
     builder.Connect(select([6, 7, 11], "torso_pose"), torso.GetInputPort("torso_pose"))
     n = len(handles.cube_bodies)
@@ -197,7 +200,7 @@ def add_perception(builder, handles, scenario, human: SimulatedHuman, cube_poses
     builder.Connect(positions.get_output_port(), detector.GetInputPort("object_positions"))
     return PerceptionPorts(
         mocap.GetOutputPort("hand_position_measured"),
-        gaze.GetOutputPort("gaze_ray"),
+        None if gaze is None else gaze.GetOutputPort("gaze_ray"),
         torso.GetOutputPort("human_pose"),
         detector.GetOutputPort("object_positions_measured"),
         detector.GetOutputPort("confidence"),
@@ -228,3 +231,28 @@ def add_segmenter(builder, scenario, hand_position) -> PhaseSegmenter:
     system = builder.AddNamedSystem("phase_segmenter", PhaseSegmenter(segmenter_for(scenario)))
     builder.Connect(hand_position, system.GetInputPort("hand_position"))
     return system
+
+
+def add_safety(builder, handles, scenario, controller, hand_position):
+    """Speed and separation monitoring on the mocap stream ``hand_position``: its speed scale
+    drives the robot's controller (the same rule in every method with a robot)."""
+    from diagrams import ur5e_model
+    from systems.safety_monitor import SeparationParameters, SpeedSeparationMonitor
+
+    plant = handles.plant
+    frames = [plant.GetFrameByName(name, handles.ur5e) for name in ur5e_model.UR5E_LINKS]
+    frames.append(plant.GetFrameByName("tcp", handles.gripper))
+    params = SeparationParameters.from_config(scenario.safety, scenario.robot.tcp_speed)
+    monitor = builder.AddNamedSystem(
+        "safety_monitor",
+        SpeedSeparationMonitor(
+            frames,
+            params,
+            period=scenario.robot.control_period,
+            measurement_period=1.0 / scenario.estimator.observation_rate_hz,
+        ),
+    )
+    builder.Connect(hand_position, monitor.GetInputPort("hand_position"))
+    builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
+    builder.Connect(monitor.GetOutputPort("speed_scale"), controller.GetInputPort("speed_scale"))
+    return monitor

@@ -141,15 +141,19 @@ class SafetyConfig:
     rule in every method (systems/safety_monitor.py)."""
 
     # T_r: hand measured (30 Hz mocap) to the robot braking, incl. monitor and control periods, s.
-    reaction_time: float = 0.1
+    # (The defaults keep S_p of a still hand at 0.15 m, under the 0.20 m between the person's
+    # resting hand and the robot's closest pass, so a person waiting at home never stops the
+    # robot for good; a hand approaching at 1 m/s adds 0.18 m.)
+    reaction_time: float = 0.08
     # T_s: the robot's stopping time from its speed (its braking distance is v_r T_s / 2), s.
-    stopping_time: float = 0.15
-    # C: how far the hand reaches beyond its tracked point towards the robot (fingers), m.
-    intrusion: float = 0.05
+    stopping_time: float = 0.10
+    # C: how far the hand reaches beyond its tracked point towards the robot (fingers), m; the
+    # tracked point is the palm's centre and the robot is measured to its link axes.
+    intrusion: float = 0.0
     # Z: position uncertainty of the mocap and of the robot's links together, m.
-    uncertainty: float = 0.03
+    uncertainty: float = 0.02
     # Beyond S_p plus this band the robot moves at full speed; the scale falls linearly to 0 at S_p.
-    slowdown_band: float = 0.10
+    slowdown_band: float = 0.05
     # v_r in S_p, m/s; 0: the robot's top tcp_speed (the worst case).
     robot_speed: float = 0.0
 
