@@ -205,7 +205,9 @@ class SimulatedHumanCore:
     def available(self, x, robot_status, cubes, tool) -> np.ndarray:
         """Which cubes the person may commit to now (bool, (N,))."""
         b = self.behaviour
-        ok = ~self.box.contains(cubes) & (cubes[:, 2] < self.cube_size)
+        # Not in the box, and lying where a hand can pick it up: on the table, or fallen on
+        # another cube or the box's rim (picked up again and put in a free slot).
+        ok = ~self.box.contains(cubes) & (cubes[:, 2] < self.box.rim_z + self.cube_size)
         ok &= x[_GIVEN_UP : _GIVEN_UP + self.n] < 0.5
         for c in (int(round(robot_status[task.STATUS_HELD])), self.robot_claims(robot_status)):
             if 0 <= c < self.n:
@@ -341,7 +343,10 @@ class SimulatedHumanCore:
                     point = self.free_slot_point(cubes, cube)
                     x[_SLOT_X : _SLOT_Z + 1] = point
                     self._fixate(x, point)
-                    self._move(x, t, point, self._hump(point), carry=True)
+                    # Aim the hand so the cube, held where the grasp closed, lands on its place.
+                    hand, _ = self.reference(x, t)
+                    offset = np.clip(hand - cubes[cube], -self.cube_size, self.cube_size)
+                    self._move(x, t, point + offset, self._hump(point), carry=True)
                     self._set_mode(x, M_TRANSPORT, t)
             elif attached != cube and (since >= b.grasp_timeout or robot_held == cube):
                 x[_ATTEMPTS] += 1

@@ -1,0 +1,57 @@
+"""Integration: the collaborative methods on a seeded 6-cube scene, the whole chain in the loop
+(perception, segmenter, priors, ABC estimator, anticipation supervisor, safety, both agents)."""
+
+import json
+
+import pytest
+
+from diagrams.collaboration import simulate
+from diagrams.scenario import Intent, TurnTaking, load_scenario
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = {}
+    html = tmp_path_factory.mktemp("replay") / "intent.html"
+    for method in (TurnTaking(), Intent()):
+        scenario = load_scenario("scenarios/test_collab_6.yaml")
+        scenario.supervisor.method = method
+        result = simulate(scenario, html=html if isinstance(method, Intent) else None)
+        out[type(method).__name__] = result.summary()
+    return out, html
+
+
+def test_every_method_packs_every_cube(runs):
+    summaries, _ = runs
+    for name, summary in summaries.items():
+        assert summary["success"], (name, summary.get("failure"))
+        assert summary["cubes_in_box"] == summary["cubes"] == 6
+        assert summary["robot_cycles"] >= 1 and summary["human_cycles"] >= 1  # both worked
+        json.dumps(summary)  # summary.json-ready: no NaN, no numpy types
+
+
+def test_intent_has_no_same_cube_conflicts_and_anticipates(runs):
+    summaries, _ = runs
+    intent, turn = summaries["Intent"], summaries["TurnTaking"]
+    assert intent["conflicts"] == 0
+    # Turn-taking starts at the person's retreat (FD about minus a retreat); intent no later.
+    assert -1.5 < turn["FD"] < 0.0
+    assert intent["FD"] <= turn["FD"] + 0.2
+
+
+def test_every_run_keeps_the_hand_10_cm_from_the_robot(runs):
+    summaries, _ = runs
+    for name, summary in summaries.items():
+        assert summary["min_separation"] >= 0.10, (name, summary["min_separation"])
+
+
+def test_intent_replay_with_overlays_stays_small(runs):
+    summaries, html = runs
+    size = html.stat().st_size
+    text = html.read_text()
+    assert "intent" in text  # the overlay's objects are in the replay
+    # A 6-cube run; per simulated minute this extrapolates a 70 s 16-cube run well under 25 MB.
+    per_minute = (size - 3.3e6) / (summaries["Intent"]["sim_time"] / 60.0)
+    assert size < 25e6 and 3.3e6 + per_minute * 70 / 60 < 25e6, (size, per_minute)
