@@ -19,7 +19,7 @@ from diagrams.scenario import Hold, SoloRobot, load_scenario
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "scenarios/test_experiment_4.yaml"
 # The methods the end-to-end test runs; adding one here is the only change a new method needs.
-METHODS = ("solo_robot",)
+METHODS = ("solo_human", "solo_robot", "turn_taking", "intent")
 RUNS = 2
 
 
