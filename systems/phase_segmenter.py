@@ -5,8 +5,8 @@ segments the observed hand by speed and position:
 
 * **Movement starts** (idle -> reach, grasp -> transport, release -> retreat) are the onsets of
   :class:`~systems.reach_onset.ReachOnsetDetector`, back-dated to the fitted start of motion.
-  Leaving a grasp, motion heading more towards the box than towards home is a transport, else a
-  retreat without the cube.
+  Leaving a grasp is a transport (a carry first rises, so its early direction says little); a
+  "transport" that comes to rest at home instead of the box was a given-up grasp and ends idle.
 * **Movement ends** come from speed and position: the hand slower than ``slow_speed`` (over the
   last ``speed_frames`` valid frames) and low, within ``grasp_height_tol`` of the grasp height,
   ends a reach (grasp) away from home; slow within ``release_radius`` of the box's release point ends a
@@ -103,8 +103,8 @@ class PhaseSegmenterCore:
         s[_N], s[_HF], s[_HP] = n, frames, points.ravel()
         phase = int(s[_PHASE])
         if onset is not None and phase in (IDLE, GRASP, RELEASE):
-            if phase == GRASP:
-                nxt = TRANSPORT if self._towards_box(onset.start, point) else RETREAT
+            if phase == GRASP:  # a grasp is followed by its transport (see the end rules)
+                nxt = TRANSPORT
             else:
                 nxt = REACH if phase == IDLE else RETREAT
             s[_PHASE], s[_START] = nxt, onset.time_frames / p.rate
@@ -122,6 +122,8 @@ class PhaseSegmenterCore:
             TRANSPORT: (np.linalg.norm(point - self.release_point) < p.release_radius, RELEASE),
             RETREAT: (np.linalg.norm(point - self.home) < p.home_radius, IDLE),
         }
+        if phase == TRANSPORT and not ends[TRANSPORT][0] and not away:
+            ends[TRANSPORT] = (True, IDLE)  # it came home without letting go: a given-up grasp
         if phase in ends and ends[phase][0]:
             start = max(frame / p.rate - p.end_lead, s[_FAST] / p.rate)
             s[_PHASE], s[_START] = ends[phase][1], start
@@ -129,9 +131,10 @@ class PhaseSegmenterCore:
 
     def _towards_box(self, start, point) -> bool:
         """Whether motion from ``start`` to ``point`` heads for the box rather than home."""
-        d = point - start
+        # In the table plane: a carry out of a grasp first rises, which says nothing.
+        d = (point - start)[:2]
         cos = [
-            d @ (g - start) / max(np.linalg.norm(g - start), 1e-9)
+            d @ (g - start)[:2] / max(np.linalg.norm((g - start)[:2]), 1e-9)
             for g in (self.release_point, self.home)
         ]
         return cos[0] >= cos[1]

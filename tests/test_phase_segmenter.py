@@ -105,7 +105,7 @@ def test_a_hand_resting_at_home_stays_idle():
     assert np.all(phases == IDLE)
 
 
-def test_leaving_a_grasp_away_from_the_box_is_a_retreat():
+def test_a_grasp_given_up_comes_home_and_ends_idle():
     rng = np.random.default_rng(3)
     cube = np.array([-0.2, 0.0, GRASP_Z])
     up = draw_reach(rng, HOME, cube)
@@ -113,7 +113,8 @@ def test_leaving_a_grasp_away_from_the_box_is_a_retreat():
     t = np.arange(0, 1.5, 1 / RATE)
     x = np.concatenate([np.tile(HOME, (15, 1)), up.reference(t)[0], back.reference(t)[0]])
     phases, starts = core().run(x)
-    assert [ph for _, ph in transitions(phases, starts)] == [REACH, GRASP, RETREAT, IDLE]
+    # Leaving a grasp reads as its transport; coming to rest at home, not the box, ends it.
+    assert [ph for _, ph in transitions(phases, starts)] == [REACH, GRASP, TRANSPORT, IDLE]
 
 
 def _diagram(x):
