@@ -4,7 +4,8 @@ Causal, one 30 Hz mocap frame at a time (NaN frames, dropouts, are skipped), as 
 segments the observed hand by speed and position:
 
 * **Movement starts** (idle -> reach, grasp -> transport, release -> retreat) are the onsets of
-  :class:`~systems.reach_onset.ReachOnsetDetector`, back-dated to the fitted start of motion.
+  :class:`~systems.reach_onset.ReachOnsetDetector`, back-dated to the fitted start of motion
+  (but not before the start of the phase they end).
   Leaving a grasp is a transport (a carry first rises, so its early direction says little); a
   "transport" that comes to rest at home instead of the box was a given-up grasp and ends idle.
 * **Movement ends** come from speed and position: the hand slower than ``slow_speed`` (over the
@@ -107,7 +108,9 @@ class PhaseSegmenterCore:
                 nxt = TRANSPORT
             else:
                 nxt = REACH if phase == IDLE else RETREAT
-            s[_PHASE], s[_START] = nxt, onset.time_frames / p.rate
+            # Back-dated, but never into the phase it ends (a carry's settling tail can pull
+            # the fitted start of the next movement before the hand stopped).
+            s[_PHASE], s[_START] = nxt, max(onset.time_frames / p.rate, s[_START])
             return s
         if n < 2:
             return s
