@@ -160,6 +160,7 @@ def add_attachment(builder: DiagramBuilder, handles: SceneHandles, scenario: Sce
             },
             handles.cube_bodies,
             time_step=scenario.plant_config.time_step,
+            square_yaw={"human": scenario.scene.box_yaw},
         ),
     )
     builder.Connect(plant.get_body_poses_output_port(), attachment.GetInputPort("body_poses"))

@@ -33,6 +33,8 @@ from systems.simulated_human import HumanBehaviour, SimulatedHuman, SimulatedHum
 #: A transport ends this close to the box's centre at the release height: the person lets go
 #: in any of the box's slots, up to about 14 cm from the centre.
 RELEASE_RADIUS = 0.17
+#: Robot links (besides the tcp) whose origins repel the simulated person's hand.
+ROBOT_REPELLING_LINKS = ("wrist_1_link", "wrist_2_link", "wrist_3_link")
 
 
 def home_hand_position(scenario) -> np.ndarray:
@@ -134,6 +136,20 @@ def add_simulated_human(builder, handles, scenario, attachment, robot_status, cu
         generator.GetInputPort("hand_reference_velocity"),
     )
     builder.Connect(plant.get_state_output_port(handles.human), generator.GetInputPort("arm_state"))
+    # A person keeps the hand off the robot: its tool and wrist repel the hand (the generator's
+    # obstacle term, Khatib's potential within 15 cm), as they would repel the estimator's model.
+    robot_points = frame_positions(
+        builder,
+        plant,
+        [
+            plant.GetFrameByName("tcp", handles.gripper),
+            *[plant.GetFrameByName(n, handles.ur5e) for n in ROBOT_REPELLING_LINKS],
+        ],
+        "robot_obstacle_points",
+    )
+    builder.Connect(
+        robot_points.GetOutputPort("positions"), generator.GetInputPort("obstacle_points")
+    )
     builder.Connect(
         generator.GetOutputPort("desired_state"), plant.get_desired_state_input_port(handles.human)
     )

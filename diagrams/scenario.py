@@ -246,8 +246,11 @@ class SoloHuman:
 @dc.dataclass
 class TurnTaking:
     """The paper's collaborative baseline: the robot starts a pick-and-place (the cube nearest
-    its base) when the human starts a retreat, or while the human is idle at home."""
+    its base) when the human starts a retreat, or when the human has waited idle at home."""
 
+    # The human idle at home this long counts as waiting: the robot goes, s (longer than the
+    # person's 0.4-0.7 s gaze lead before a reach).
+    idle_patience: float = 1.0
     # How many times one cube may be commanded before the robot gives it up.
     max_attempts: int = 3
 

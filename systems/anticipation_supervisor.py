@@ -17,8 +17,9 @@ within ``conflict_distance`` of c's in the table plane, c included: reaching for
 the human's target is a conflict too.
 
 **turn_taking.** While the robot is idle and the estimated human phase is ``RETREAT`` (the
-paper's trigger) or ``IDLE`` (the human at home, so nothing deadlocks), send ``PICK_AND_PLACE``
-for the candidate nearest the robot's base.
+paper's trigger), or ``IDLE`` for at least ``idle_patience`` (the human waits at home, so nothing
+deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait), send
+``PICK_AND_PLACE`` for the candidate nearest the robot's base.
 
 **intent.** While the robot is idle:
 
@@ -30,7 +31,9 @@ for the candidate nearest the robot's base.
   candidates below ``threshold``; failing that, the lowest-risk candidate not above
   ``likely_threshold`` (ties: nearest the base); failing that, once the human has been idle for
   ``idle_patience`` (or when no probabilities are valid), the nearest candidate;
-* during the human's ``GRASP``, ``TRANSPORT`` or ``RELEASE``, wait.
+* during the human's ``GRASP``, ``TRANSPORT`` or ``RELEASE`` the person's target is the box,
+  not a cube on the table: reach for the candidate nearest the base (away from the hand, as
+  every candidate); the transport into the box stays gated (below).
 
 It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
 it sends ``PICK_AND_PLACE`` as soon as the estimated human phase is none of ``GRASP``,
@@ -141,7 +144,7 @@ class SupervisorParams:
             raise ValueError(f"not a TurnTaking or Intent method: {type(method).__name__}")
         common = dict(max_attempts=method.max_attempts, rest_z=cube_size / 2)
         if isinstance(method, TurnTaking):
-            return cls(method=TURN_TAKING, **common)
+            return cls(method=TURN_TAKING, idle_patience=method.idle_patience, **common)
         return cls(
             method=INTENT,
             threshold=method.threshold,
@@ -288,11 +291,14 @@ class SupervisorCore:
             return None
         phase = obs.human_phase
         if prm.method == TURN_TAKING:
-            if phase in (task.RETREAT, task.IDLE):
+            waited = obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
+            if phase == task.RETREAT or (phase == task.IDLE and waited):
                 return task.PICK_AND_PLACE, nearest_base(cand, obs.positions, self.base_xy)
             return None
-        if phase not in (task.REACH, task.RETREAT, task.IDLE):
-            return None
+        if phase in _BUSY_HUMAN:
+            # The person carries its cube to the box: no cube on the table is its target, so
+            # the robot may reach for one away from the hand (the box stays gated).
+            return task.PICK, nearest_base(cand, obs.positions, self.base_xy)
         p = obs.probabilities
         if p is not None:
             r = risk(p, obs.positions, obs.valid, prm.conflict_distance)

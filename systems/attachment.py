@@ -73,6 +73,14 @@ def attachment_wrench(
     return force, torque
 
 
+def square_rotation(R_WC: RotationMatrix, yaw: float) -> RotationMatrix:
+    """The upright orientation nearest ``R_WC`` whose heading is ``yaw`` plus a quarter turn."""
+    x = R_WC.matrix()[:, 0]
+    heading = np.arctan2(x[1], x[0])
+    quarter = np.pi / 2
+    return RotationMatrix.MakeZRotation(yaw + quarter * np.round((heading - yaw) / quarter))
+
+
 def apply_collision_policy(plant, scene_graph, agent_bodies: Sequence, passive_bodies: Sequence):
     """Filters contact between every agent body and every passive body (cubes, table, box)."""
     agent_set = GeometrySet(
@@ -97,6 +105,10 @@ class SpatialForceAttachment(LeafSystem):
             frame's origin, m; otherwise the command is ignored (and retried each update).
         time_step: the plant's step; sets the spring's natural frequency (0.3 / time_step, at
             most ``max_frequency``) and the grasp-latch update period.
+        square_yaw: holder name -> a yaw (rad): that holder keeps its cube upright and turned
+            square to that yaw (the nearest quarter turn), as fingers turn a cube to fit a box,
+            instead of holding the orientation it had when the grasp closed (the gripper turns
+            its cube with its wrist and needs no such help).
     """
 
     def __init__(
@@ -107,6 +119,7 @@ class SpatialForceAttachment(LeafSystem):
         capture_distance: float = 0.03,
         time_step: float = 0.005,
         max_frequency: float = 60.0,
+        square_yaw: dict | None = None,
     ):
         super().__init__()
         self._holder_names = list(holders)
@@ -119,6 +132,8 @@ class SpatialForceAttachment(LeafSystem):
             for b in cube_bodies
         ]
         self._capture_distance = capture_distance
+        square = square_yaw or {}
+        self._square = [square.get(n) for n in self._holder_names]
         self._omega = min(max_frequency, 0.3 / time_step)
 
         self._poses = self.DeclareAbstractInputPort(
@@ -215,6 +230,11 @@ class SpatialForceAttachment(LeafSystem):
             X_WC, V_WC = poses[int(body)], velocities[int(body)]
             X_WH = self._holder_pose(poses, k)
             V_WH = self._holder_velocity(poses, velocities, k)
+            if self._square[k] is not None:
+                X_HC = RigidTransform(
+                    X_WH.rotation().inverse() @ square_rotation(X_WC.rotation(), self._square[k]),
+                    X_HC.translation(),
+                )
             f, tau = attachment_wrench(
                 X_WH, V_WH, X_WC, V_WC, X_HC, self._masses[cube], self._inertias[cube], self._omega
             )

@@ -22,7 +22,9 @@ does (its status and tool), and is *not* the estimator's model (``DESIGN.md``):
   up); the cube is let go above the box, the release lasting ``release_dwell``. Gaze leaves the
   cube for the box as the grasp closes (Johansson et al. 2001).
 * **The box.** Holding a cube, it waits (still in the grasp phase, ``waiting`` = 1) while the
-  robot occupies the box: the robot transporting or releasing, or its tool inside the box zone.
+  robot occupies the box: the robot releasing, or its tool inside the box zone; after
+  ``box_patience`` s it goes anyway (a robot stopped by the safety rule near the person's hand
+  would otherwise wait for the hand, and the hand for the robot).
 * **Conflicts.** If the robot goes for (reaches or grasps) the cube the person committed to, the
   person re-targets at once (a new fixation and, mid-reach, a new reach from where the hand's
   reference is) and counts a re-target.
@@ -90,6 +92,7 @@ class HumanBehaviour:
     box_zone_margin: float = 0.08  # m: the box zone is its inner footprint grown by this
     box_zone_height: float = 0.30  # m above the table: the box zone's top
     grasp_timeout: float = 1.0  # s in the grasp phase without holding the cube: retry the reach
+    box_patience: float = 4.0  # s holding a cube at an occupied box before going anyway
     max_attempts: int = 3  # reaches for one cube before it is given up
     drop_height: float = 0.015  # m: a cube is let go this far above its place in the box
     rim_clearance: float = 0.03  # m: a held cube's bottom passes this far above the box's rim
@@ -228,8 +231,8 @@ class SimulatedHumanCore:
         return int(rng.choice(self.n, p=w / w.sum()))
 
     def box_occupied(self, robot_status, tool) -> bool:
-        """The robot transports or releases, or its tool is inside the box zone."""
-        if int(round(robot_status[task.STATUS_PHASE])) in (task.TRANSPORT, task.RELEASE):
+        """The robot releases, or its tool is inside the box zone."""
+        if int(round(robot_status[task.STATUS_PHASE])) == task.RELEASE:
             return True
         return bool(np.all(np.isfinite(tool)) and self.in_box_zone(tool))
 
@@ -337,7 +340,7 @@ class SimulatedHumanCore:
                 self._set_mode(x, M_GRASP, t)
         elif mode == M_GRASP:
             if attached == cube and since >= b.grasp_dwell - 1e-9:
-                if self.box_occupied(robot_status, tool):
+                if self.box_occupied(robot_status, tool) and since < b.box_patience:
                     x[_WAITING] = 1.0
                 else:
                     point = self.free_slot_point(cubes, cube)

@@ -213,8 +213,9 @@ def test_turn_taking_waits_during_the_human_reach_and_starts_at_its_retreat():
     assert h.sys.attempts(h.ctx)[0] == 2
 
 
-def test_turn_taking_starts_while_the_human_is_idle_at_home():
-    h = Harness("turn_taking")
+def test_turn_taking_starts_once_the_human_has_waited_idle_at_home():
+    h = Harness("turn_taking")  # the human idle since t = 0; patience 1 s
+    assert h.tick(99) == (task.NONE, -1)  # a gaze lead before a reach is not a wait
     assert h.tick() == (task.PICK_AND_PLACE, 0)
 
 
@@ -245,12 +246,20 @@ def test_intent_waits_during_the_reach_without_a_valid_posterior():
     assert h.tick() == (task.PICK, 0)  # the turn-taking trigger and choice
 
 
-def test_intent_does_not_start_while_the_human_grasps_transports_or_releases():
-    h = Harness("intent")
-    h.set(probabilities=FOCUSED)
+def test_intent_reaches_but_never_places_while_the_human_grasps_transports_or_releases():
     for phase in (task.GRASP, task.TRANSPORT, task.RELEASE):
-        h.set(phase=phase)
-        assert h.tick(5) == (task.NONE, -1)
+        h = Harness("intent")
+        # The hand at c0 (nearest the base): the robot reaches for the next nearest, c3 ...
+        h.set(probabilities=FOCUSED, phase=phase, hand=POSITIONS[0])
+        action, cube = h.tick()
+        assert action == task.PICK and cube != 0
+        nearest = np.argsort(np.linalg.norm(POSITIONS[:, :2] - BASE, axis=1))
+        assert cube == next(c for c in nearest if c != 0)
+        # ... and holds it while the person is busy at the box.
+        h.set(status=_reaching(cube))
+        h.tick()
+        h.set(status=_holding(cube))
+        assert h.tick(5) == (task.PICK, cube)
 
 
 def test_intent_falls_back_at_idle_and_retreat_preferring_safe_cubes():
@@ -383,8 +392,8 @@ def test_two_contexts_are_independent_and_reinitialising_resets():
     b = Harness("intent", system=a.sys)
     a.set(phase=task.REACH, probabilities=FOCUSED)
     assert a.tick() == (task.PICK, 3)
-    b.set(phase=task.GRASP)
-    assert b.tick() == (task.NONE, -1)  # b: the human grasps
+    b.set(phase=task.REACH)  # b: the human reaches, no cube is safe yet
+    assert b.tick() == (task.NONE, -1)
     assert a.sys.mode(a.ctx) == "reach" and a.sys.mode(b.ctx) == "wait"
     simulator = Simulator(a.sys, a.ctx)
     simulator.Initialize()  # the initialization event resets the state
@@ -482,9 +491,9 @@ def test_closed_loop_with_the_robot_controller_pick_wait_then_place():
     assert supervisor.mode(sup_ctx) == "hold"
     phase_port.FixValue(root, [task.RETREAT])
     run_until(lambda: status()[task.STATUS_PHASE] == task.RELEASE, held_from + 4.0)
-    phase_port.FixValue(root, [task.TRANSPORT])  # no new start while the human transports
+    phase_port.FixValue(root, [task.TRANSPORT])
     run_until(lambda: status()[task.STATUS_DONE] > 0.5, held_from + 8.0)
     simulator.AdvanceTo(root.get_time() + 0.05)
-    assert supervisor.mode(sup_ctx) == "wait"
-    assert supervisor.attempts(sup_ctx).sum() == 1
-    assert supervisor.GetOutputPort("task_command").Eval(sup_ctx).tolist() == [task.NONE, -1]
+    # While the human carries to the box the next cycle may begin with a reach, never a place.
+    assert supervisor.attempts(sup_ctx).sum() == 2
+    assert supervisor.GetOutputPort("task_command").Eval(sup_ctx)[0] == task.PICK

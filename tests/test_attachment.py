@@ -107,3 +107,19 @@ def test_released_cube_settles_inside_the_box(carry_run):
     assert layout.point_in_convex(footprint, X_WC.translation()[:2])[0]
     assert X_WC.translation()[2] < scenario.scene.box_inner_size[2]
     assert speed < 0.01
+
+
+def test_square_rotation_turns_a_cube_upright_to_the_nearest_quarter_turn_of_the_box():
+    from pydrake.math import RollPitchYaw, RotationMatrix
+
+    from systems.attachment import square_rotation
+
+    for yaw, box, expected in [
+        (0.5, 0.0, 0.0),
+        (1.0, 0.0, np.pi / 2),
+        (-2.0, 0.3, 0.3 - np.pi / 2),
+    ]:
+        tilted = RotationMatrix(RollPitchYaw(0.2, -0.1, yaw))
+        R = square_rotation(tilted, box).matrix()
+        np.testing.assert_allclose(R[:, 2], [0, 0, 1], atol=1e-12)  # upright
+        np.testing.assert_allclose(np.arctan2(R[1, 0], R[0, 0]), expected, atol=1e-12)
