@@ -141,12 +141,14 @@ class SafetyConfig:
     rule in every method (systems/safety_monitor.py)."""
 
     # T_r: hand measured (30 Hz mocap) to the robot braking, incl. monitor and control periods, s.
-    # (The defaults keep S_p of a still hand at 0.15 m, under the 0.20 m between the person's
-    # resting hand and the robot's closest pass, so a person waiting at home never stops the
-    # robot for good; a hand approaching at 1 m/s adds 0.18 m.)
-    reaction_time: float = 0.08
+    # (The defaults keep S_p of a still hand at 0.10 m, the separation every run must keep:
+    # the robot's passes near the person's resting hand come within about 0.15 m on some
+    # layouts, and a larger S_p would stop the robot there for good while the person waits at
+    # home; a hand approaching at 1 m/s adds 0.11 m.) The 30 Hz mocap frame and the 100 Hz
+    # control period make up T_r.
+    reaction_time: float = 0.05
     # T_s: the robot's stopping time from its speed (its braking distance is v_r T_s / 2), s.
-    stopping_time: float = 0.10
+    stopping_time: float = 0.06
     # C: how far the hand reaches beyond its tracked point towards the robot (fingers), m; the
     # tracked point is the palm's centre and the robot is measured to its link axes.
     intrusion: float = 0.0
