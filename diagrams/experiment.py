@@ -644,7 +644,7 @@ def _draw_phase_diagram(summaries: dict[str, list[dict]], plt):
     spans = {m: _origin_and_end(s) if s else (0.0, 0.0) for m, s in best.items()}
     x_max = max([length for _, length in spans.values()] + [1.0]) * 1.02
     fig, axes = plt.subplots(
-        len(methods), 1, figsize=(12, 1.25 * len(methods) + 0.9), sharex=True, squeeze=False
+        len(methods), 1, figsize=(16, 1.4 * len(methods) + 0.9), sharex=True, squeeze=False
     )
     for ax, m in zip(axes[:, 0], methods, strict=True):
         summary = best[m]
@@ -668,14 +668,16 @@ def _draw_phase_diagram(summaries: dict[str, list[dict]], plt):
                     edgecolor="white",
                     linewidth=0.5,
                 )
-                if not thin and (e - s) >= 0.035 * x_max:
+                if not thin and (e - s) >= 0.01 * x_max:
+                    wide = (e - s) >= 0.035 * x_max  # room for the label across the block
                     ax.text(
                         (s + e) / 2 - start,
                         lane,
                         f"{e - s:.2f}",
                         ha="center",
                         va="center",
-                        fontsize=6,
+                        fontsize=6 if wide else 5,
+                        rotation=0 if wide else 90,
                         color="white",
                     )
         ax.axvline(length, color="k", lw=0.8, ls="--")
