@@ -50,8 +50,12 @@ def test_every_run_keeps_the_hand_10_cm_from_the_robot(runs):
 def test_intent_replay_with_overlays_stays_small(runs):
     summaries, html = runs
     size = html.stat().st_size
-    text = html.read_text()
-    assert "intent" in text  # the overlay's objects are in the replay
+    from test_intent_overlay import _animation
+
+    animated = _animation(html.read_text())
+    # The overlay's tiles and markers are animated in the replay, beside the scene's bodies.
+    assert any(path.startswith("/intent/heat") for path in animated), sorted(animated)[:5]
+    assert any(path.startswith("/intent/map") for path in animated)
     # A 6-cube run; per simulated minute this extrapolates a 70 s 16-cube run well under 25 MB.
     per_minute = (size - 3.3e6) / (summaries["Intent"]["sim_time"] / 60.0)
     assert size < 25e6 and 3.3e6 + per_minute * 70 / 60 < 25e6, (size, per_minute)
