@@ -126,6 +126,24 @@ def _normalise(out):  # pragma: no cover
     return total
 
 
+@numba.njit(cache=True)
+def _nearest_object_mass(cells, weights, objects, r2):  # pragma: no cover (compiled)
+    """Each cell's weight added to its nearest object within sqrt(r2) (ties: the first)."""
+    out = np.zeros(len(objects))
+    for c in range(len(cells)):
+        best, k_best = np.inf, -1
+        for k in range(len(objects)):
+            d = 0.0
+            for a in range(3):
+                e = cells[c, a] - objects[k, a]
+                d += e * e
+            if d < best:
+                best, k_best = d, k
+        if k_best >= 0 and best <= r2:
+            out[k_best] += weights[c]
+    return out
+
+
 @numba.njit(cache=True, nogil=True)
 def _uniform_weights(sums, threshold, prior_w, use_prior, n_dur, n_cells, out):  # pragma: no cover
     """Accept rows with sum <= threshold; out = prior over accepted, marginalised, normalised.
@@ -333,10 +351,12 @@ class ObjectProbabilities:
         per = np.zeros(len(objects))
         if ok.any():
             idx = np.flatnonzero(ok)
-            d2 = ((cells[:, None, :] - objects[None, idx, :]) ** 2).sum(axis=2)  # (N, m)
-            nearest = np.argmin(d2, axis=1)
-            near = d2[np.arange(len(cells)), nearest] <= radius * radius
-            per[idx] = np.bincount(nearest[near], weights=weights[near], minlength=len(idx))
+            per[idx] = _nearest_object_mass(
+                np.ascontiguousarray(cells, dtype=float),
+                np.ascontiguousarray(weights, dtype=float),
+                np.ascontiguousarray(objects[idx]),
+                float(radius * radius),
+            )
         total = float(np.sum(weights))
         return cls(per, max(total - float(per.sum()), 0.0))
 

@@ -41,6 +41,7 @@ from __future__ import annotations
 import dataclasses as dc
 import math
 
+import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
@@ -60,6 +61,27 @@ def _xy(points) -> np.ndarray:
     if p.shape[1] not in (2, 3):
         raise ValueError(f"points must be (N, 2) or (N, 3), got shape {p.shape}")
     return p[:, :2]
+
+
+@numba.njit(cache=True, nogil=True)
+def _gmm_log_prob(xy, means, a, b, c, log_norm):  # pragma: no cover (compiled)
+    """log sum_k exp(log_norm_k - q_k / 2), q_k the quadratic form [a b/2; b/2 c] of xy - mu_k."""
+    n, m = len(xy), len(means)
+    out = np.empty(n)
+    terms = np.empty(m)
+    for i in range(n):
+        top = -np.inf
+        for k in range(m):
+            dx, dy = xy[i, 0] - means[k, 0], xy[i, 1] - means[k, 1]
+            t = log_norm[k] - 0.5 * ((a[k] * dx + b[k] * dy) * dx + c[k] * dy * dy)
+            terms[k] = t
+            if t > top:
+                top = t
+        total = 0.0
+        for k in range(m):
+            total += np.exp(terms[k] - top)
+        out[i] = top + np.log(total)
+    return out
 
 
 class GaussianMixture2D:
@@ -96,15 +118,25 @@ class GaussianMixture2D:
 
     def component_log_probs(self, points) -> np.ndarray:
         """``(N, m)``: log of weight x density of each component at each point."""
-        d = _xy(points)[:, None, :] - self.means[None]
-        m = np.einsum("nki,kij,nkj->nk", d, self._inv, d)
+        xy = _xy(points)
+        dx = xy[:, 0:1] - self.means[None, :, 0]
+        dy = xy[:, 1:2] - self.means[None, :, 1]
+        a, b, c = self._inv[:, 0, 0], self._inv[:, 0, 1] + self._inv[:, 1, 0], self._inv[:, 1, 1]
+        m = (a * dx + b * dy) * dx + c * dy * dy  # the quadratic form, without a 3-way einsum
         return self._log_norm[None] - 0.5 * m
 
     def log_prob(self, points) -> np.ndarray:
-        """Log density (1/m^2) at each point's (x, y)."""
-        c = self.component_log_probs(points)
-        top = c.max(axis=1, keepdims=True)
-        return (top + np.log(np.exp(c - top).sum(axis=1, keepdims=True)))[:, 0]
+        """Log density (1/m^2) at each point's (x, y) (one fused pass: a compiled kernel)."""
+        xy = np.ascontiguousarray(_xy(points), dtype=float)
+        inv = self._inv
+        return _gmm_log_prob(
+            xy,
+            np.ascontiguousarray(self.means),
+            np.ascontiguousarray(inv[:, 0, 0]),
+            np.ascontiguousarray(inv[:, 0, 1] + inv[:, 1, 0]),
+            np.ascontiguousarray(inv[:, 1, 1]),
+            np.ascontiguousarray(self._log_norm),
+        )
 
     def sample(self, rng, n: int) -> np.ndarray:
         """``(n, 3)`` world points on the plane."""
