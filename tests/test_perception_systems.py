@@ -12,6 +12,7 @@ from systems.perception_systems import (
     MocapCore,
     MocapHand,
     ObjectDetector,
+    TorsoTracker,
     detect_frame,
     gaze_ray,
 )
@@ -115,3 +116,11 @@ def test_object_noise_is_2_5_mm_clipped_at_5_mm_and_confidence_in_range():
     err = np.concatenate([detect_frame(1, k, cubes)[0] - cubes for k in range(5000)])
     assert np.abs(err).max() <= 0.005 + 1e-12
     assert 0.0021 < err.std() < 0.0025  # 2.5 mm before the clip at 2 sigma
+
+
+def test_torso_tracker_reports_the_pose_with_5_mm_and_1_degree_noise():
+    pose = np.array([-0.6, 0.02, 0.1])
+    out = _run(TorsoTracker(seed=2), {"torso_pose": pose}, "human_pose", 600)
+    err = out - pose
+    assert np.all(np.abs(err.mean(axis=0)) < [0.0008, 0.0008, 0.003])
+    np.testing.assert_allclose(err.std(axis=0), [0.005, 0.005, math.radians(1.0)], rtol=0.12)
