@@ -47,9 +47,18 @@ NONE, PICK, PICK_AND_PLACE, ABORT = range(4)
 COMMAND_SIZE = 2
 
 
+def agent_status(
+    phase: int, cube: float, phase_start: float, done: bool, held: float, waiting: bool
+) -> np.ndarray:
+    """The agent status vector (the layout above) of one agent."""
+    return np.array(
+        [phase, cube, phase_start, 1.0 if done else 0.0, float(held), 1.0 if waiting else 0.0]
+    )
+
+
 def idle_status(phase_start: float = 0.0) -> np.ndarray:
     """The status of an agent idle at home holding nothing."""
-    return np.array([IDLE, -1.0, phase_start, 1.0, -1.0, 0.0])
+    return agent_status(IDLE, -1.0, phase_start, True, -1.0, False)
 
 
 @dc.dataclass(frozen=True)

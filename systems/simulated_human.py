@@ -183,15 +183,8 @@ class SimulatedHumanCore:
 
     def status(self, x) -> np.ndarray:
         mode = int(x[_MODE])
-        return np.array(
-            [
-                MODE_PHASE[mode],
-                x[_CUBE],
-                x[_PHASE_START],
-                1.0 if mode == M_IDLE else 0.0,
-                x[_HELD],
-                x[_WAITING],
-            ]
+        return task.agent_status(
+            MODE_PHASE[mode], x[_CUBE], x[_PHASE_START], mode == M_IDLE, x[_HELD], x[_WAITING] > 0.5
         )
 
     def committed_cube(self, x) -> int:

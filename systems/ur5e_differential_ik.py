@@ -351,15 +351,8 @@ class PickPlaceController:
     def status(self, x: np.ndarray, held: int) -> np.ndarray:
         """The agent status vector of :mod:`systems.packing_task`."""
         mode = int(x[_MODE])
-        return np.array(
-            [
-                MODE_PHASE[mode],
-                x[_CUBE],
-                x[_PHASE_START],
-                1.0 if mode == M_IDLE else 0.0,
-                float(held),
-                1.0 if mode == M_HOLD else 0.0,
-            ]
+        return task.agent_status(
+            MODE_PHASE[mode], x[_CUBE], x[_PHASE_START], mode == M_IDLE, held, mode == M_HOLD
         )
 
     def mode(self, x: np.ndarray) -> str:
