@@ -53,6 +53,8 @@ def behaviour_of(scenario) -> HumanBehaviour:
         release_dwell=h.release_dwell,
         robot_clearance=h.robot_clearance,
         choice_scale=h.choice_scale,
+        box_zone_margin=scenario.scene.box_zone_margin,
+        box_zone_height=scenario.scene.box_zone_height,
     )
 
 

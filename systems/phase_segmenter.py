@@ -132,16 +132,6 @@ class PhaseSegmenterCore:
             s[_PHASE], s[_START] = ends[phase][1], start
         return s
 
-    def _towards_box(self, start, point) -> bool:
-        """Whether motion from ``start`` to ``point`` heads for the box rather than home."""
-        # In the table plane: a carry out of a grasp first rises, which says nothing.
-        d = (point - start)[:2]
-        cos = [
-            d @ (g - start)[:2] / max(np.linalg.norm((g - start)[:2]), 1e-9)
-            for g in (self.release_point, self.home)
-        ]
-        return cos[0] >= cos[1]
-
     def run(self, points, state=None) -> tuple[np.ndarray, np.ndarray]:
         """(phase per frame, phase start per frame) of a ``(T, 3)`` sequence of frames."""
         s = self.initial_state() if state is None else state

@@ -59,7 +59,8 @@ import dataclasses as dc
 import functools
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from systems import packing_task as task
 from systems.human_reach import HumanReach, HumanReachParams, draw_reach
@@ -231,9 +232,7 @@ class SimulatedHumanCore:
 
     def in_box_zone(self, point) -> bool:
         b = self.behaviour
-        local = self.box.to_box_frame(np.asarray(point, dtype=float)[:2])[0]
-        half = np.asarray(self.box.inner_size) / 2 + b.box_zone_margin
-        return bool(np.all(np.abs(local) <= half) and point[2] <= b.box_zone_height)
+        return bool(self.box.in_zone(point, b.box_zone_margin, b.box_zone_height)[0])
 
     def free_slot_point(self, cubes, held: int) -> np.ndarray:
         """Where the hand lets the cube go: ``drop_height`` above the first free slot on the
@@ -387,9 +386,17 @@ class SimulatedHuman(LeafSystem):
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         xd = {self.discrete_state_ticket(self._state)}
-        both = xd | {self.time_ticket()}
-        self.DeclareVectorOutputPort("hand_reference", 3, self._calc_ref, both)
-        self.DeclareVectorOutputPort("hand_reference_velocity", 3, self._calc_ref_v, both)
+        # Position and velocity of the reference at the Context's time, computed once for both.
+        self._reference = self.DeclareCacheEntry(
+            "hand_reference",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros(6)).Clone, calc=self._calc_reference
+            ),
+            xd | {self.time_ticket()},
+        )
+        ref = {self._reference.ticket()}
+        self.DeclareVectorOutputPort("hand_reference", 3, self._calc_ref, ref)
+        self.DeclareVectorOutputPort("hand_reference_velocity", 3, self._calc_ref_v, ref)
         self._vector_output("grasp_command", lambda x: [x[_GRASP_CMD]], xd)
         self._vector_output("fixation_point", lambda x: x[_FIX_X : _FIX_Z + 1], xd)
         self._vector_output("fixation_id", lambda x: [x[_FIX_ID]], xd)
@@ -426,11 +433,15 @@ class SimulatedHuman(LeafSystem):
         )
         discrete_state.set_value(self._state, x)
 
+    def _calc_reference(self, context, value):
+        p, v = self._core.reference(self._x(context), context.get_time())
+        value.set_value(np.concatenate([p, v]))
+
     def _calc_ref(self, context, output: BasicVector):
-        output.SetFromVector(self._core.reference(self._x(context), context.get_time())[0])
+        output.SetFromVector(self._reference.Eval(context)[:3])
 
     def _calc_ref_v(self, context, output: BasicVector):
-        output.SetFromVector(self._core.reference(self._x(context), context.get_time())[1])
+        output.SetFromVector(self._reference.Eval(context)[3:])
 
 
 def mode_name(x) -> str:

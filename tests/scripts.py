@@ -1,4 +1,9 @@
-"""Scripted motions shared by tests: joint waypoints found by the models' own IK."""
+"""Helpers shared by tests: scripted motions (joint waypoints found by the models' own IK) and
+running the ``hrc`` command line."""
+
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -27,3 +32,17 @@ def human_carry_waypoints(scenario, cube_index: int = 0) -> list[list[float]]:
         [4.6, *q_box],
         [5.6, *home],
     ]
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_hrc(*args, cwd=REPO, timeout: float = 300):
+    """``hrc ARGS`` in a subprocess (``python -m diagrams.cli``), output captured as text."""
+    return subprocess.run(
+        [sys.executable, "-m", "diagrams.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )

@@ -3,26 +3,16 @@
 import base64
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
+
+from scripts import run_hrc
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _hrc(*args, cwd=REPO):
-    return subprocess.run(
-        [sys.executable, "-m", "diagrams.cli", *args],
-        cwd=cwd,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-
-
 def test_simulate_writes_an_offline_replay_and_a_summary(tmp_path):
     html, out = tmp_path / "out.html", tmp_path / "d"
-    result = _hrc(
+    result = run_hrc(
         "simulate", "scenarios/test_small.yaml", "--html", str(html), "--out", str(out), "--quiet"
     )
     assert result.returncode == 0, result.stderr
@@ -50,7 +40,7 @@ def test_simulate_writes_an_offline_replay_and_a_summary(tmp_path):
 
 
 def test_bad_field_exits_2_with_a_one_line_reason(tmp_path):
-    result = _hrc("simulate", "scenarios/test_small.yaml", "--set", "human.heigth=1.6")
+    result = run_hrc("simulate", "scenarios/test_small.yaml", "--set", "human.heigth=1.6")
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1
@@ -59,6 +49,6 @@ def test_bad_field_exits_2_with_a_one_line_reason(tmp_path):
 
 
 def test_missing_scenario_file_exits_2():
-    result = _hrc("simulate", "scenarios/nope.yaml")
+    result = run_hrc("simulate", "scenarios/nope.yaml")
     assert result.returncode == 2
     assert "no such scenario file" in result.stderr

@@ -4,13 +4,12 @@ the phase diagram, and the statistics on hand-computed examples."""
 import dataclasses as dc
 import json
 import math
-import subprocess
-import sys
 import typing
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts import run_hrc
 
 from diagrams import experiment as ex
 from diagrams import scenario as scenario_module
@@ -24,13 +23,7 @@ RUNS = 2
 
 
 def _hrc(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "diagrams.cli", *args],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    return run_hrc(*args, timeout=600)
 
 
 def _experiment(out):

@@ -92,7 +92,6 @@ def test_never_commits_to_a_cube_the_robot_holds_approaches_or_is_near(status, t
 
 
 def test_waits_when_nothing_may_be_taken():
-    c = core()
     cubes = CUBES[:1]
     c = SimulatedHumanCore(HOME, BOX, 0.045, 1, 0)
     x = run_core(c, c.initial_state(), 0.0, 1.0, robot(task.REACH, cube=0), cubes)
@@ -209,8 +208,7 @@ def _solo_run(seed):
         frames.append(mocap.Eval(mocap_ctx).copy())
     log = logger.read(l_ctx)
     segmenter = human_side.segmenter_for(scenario)
-    _, starts = segmenter.run(np.array(frames))
-    phases, _ = segmenter.run(np.array(frames))
+    phases, starts = segmenter.run(np.array(frames))
     estimate = [[p, s, 0.0] for p, s in zip(phases, starts, strict=True)]
     return log, np.array(errors), np.array(modes), estimate
 
