@@ -3,11 +3,8 @@
 import base64
 import json
 import re
-from pathlib import Path
 
 from scripts import run_hrc
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def test_simulate_writes_an_offline_replay_and_a_summary(tmp_path):
