@@ -41,6 +41,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 _STATE_SIZE = 8  # attached index, p_HC (3), quaternion R_HC (w, x, y, z)
+_Force = ExternallyAppliedSpatialForce_[float]  # the template lookup is slow; done once
 
 
 def attachment_wrench(
@@ -61,15 +62,30 @@ def attachment_wrench(
     """
     X_WCdes = X_WH @ X_HC
     p_des = X_WCdes.translation()
+    V_des = V_WH.Shift(p_des - X_WH.translation())  # the holder's motion at the cube's goal
+    return spring_wrench(p_des, X_WCdes.rotation(), V_des, X_WC, V_WC, mass, inertia, omega, zeta)
+
+
+def spring_wrench(
+    p_des: np.ndarray,
+    R_des: RotationMatrix,
+    V_des: SpatialVelocity,
+    X_WC: RigidTransform,
+    V_WC: SpatialVelocity,
+    mass: float,
+    inertia: float,
+    omega: float,
+    zeta: float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The spring-damper wrench of :func:`attachment_wrench` towards a goal pose (``p_des``,
+    ``R_des``) moving at ``V_des``, all in the world frame (the system's per-step form)."""
+    k, c = omega * omega, 2.0 * zeta * omega
     p_err = p_des - X_WC.translation()
-    v_des = V_WH.translational() + np.cross(V_WH.rotational(), p_des - X_WH.translation())
-    v_err = v_des - V_WC.translational()
-    force = mass * (omega * omega * p_err + 2.0 * zeta * omega * v_err - GRAVITY)
-    R_err = X_WCdes.rotation() @ X_WC.rotation().inverse()
-    angle_axis = R_err.ToAngleAxis()
-    theta = angle_axis.angle() * angle_axis.axis()
-    w_err = V_WH.rotational() - V_WC.rotational()
-    torque = inertia * (omega * omega * theta + 2.0 * zeta * omega * w_err)
+    v_err = V_des.translational() - V_WC.translational()
+    force = mass * (k * p_err + c * v_err - GRAVITY)
+    angle_axis = (R_des @ X_WC.rotation().inverse()).ToAngleAxis()
+    w_err = V_des.rotational() - V_WC.rotational()
+    torque = inertia * (k * (angle_axis.angle() * angle_axis.axis()) + c * w_err)
     return force, torque
 
 
@@ -78,7 +94,7 @@ def square_rotation(R_WC: RotationMatrix, yaw: float) -> RotationMatrix:
     x = R_WC.matrix()[:, 0]
     heading = np.arctan2(x[1], x[0])
     quarter = np.pi / 2
-    return RotationMatrix.MakeZRotation(yaw + quarter * np.round((heading - yaw) / quarter))
+    return RotationMatrix.MakeZRotation(yaw + quarter * round((heading - yaw) / quarter))
 
 
 def apply_collision_policy(plant, scene_graph, agent_bodies: Sequence, passive_bodies: Sequence):
@@ -126,6 +142,9 @@ class SpatialForceAttachment(LeafSystem):
         self._holder_bodies = [holders[n].body().index() for n in self._holder_names]
         self._X_BH = [holders[n].GetFixedPoseInBodyFrame() for n in self._holder_names]
         self._cube_indices = [b.index() for b in cube_bodies]
+        # The same indices as plain ints, to index the plant's per-body pose and velocity lists.
+        self._holder_rows = [int(i) for i in self._holder_bodies]
+        self._cube_rows = [int(i) for i in self._cube_indices]
         self._masses = [b.default_mass() for b in cube_bodies]
         self._inertias = [
             float(np.max(np.linalg.eigvalsh(b.default_rotational_inertia().CopyToFullMatrix3())))
@@ -151,7 +170,7 @@ class SpatialForceAttachment(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._latch)
         self.DeclareAbstractOutputPort(
             "spatial_forces",
-            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce_[float]()]),
+            lambda: AbstractValue.Make([_Force()]),
             self._calc_forces,
         )
         for k, name in enumerate(self._holder_names):
@@ -176,32 +195,31 @@ class SpatialForceAttachment(LeafSystem):
         return int(round(context.get_discrete_state(self._state).GetAtIndex(k * _STATE_SIZE)))
 
     def _holder_pose(self, poses, k: int) -> RigidTransform:
-        return poses[int(self._holder_bodies[k])] @ self._X_BH[k]
-
-    def _holder_velocity(self, poses, velocities, k: int) -> SpatialVelocity:
-        X_WB = poses[int(self._holder_bodies[k])]
-        V_WB = velocities[int(self._holder_bodies[k])]
-        p_BoHo_W = X_WB.rotation() @ self._X_BH[k].translation()
-        return V_WB.Shift(p_BoHo_W)
+        return poses[self._holder_rows[k]] @ self._X_BH[k]
 
     # ------------------------------------------------------------------------------ events
     def _latch(self, context, discrete_state):
-        poses = self._poses.Eval(context)
-        state = context.get_discrete_state(self._state).value().copy()
-        held = {int(round(state[k * _STATE_SIZE])) for k in range(len(self._holder_names))}
-        for k, port in enumerate(self._grasp_ports):
-            command = int(round(port.Eval(context)[0]))
+        state = context.get_discrete_state(self._state).value()
+        commands = [int(round(port.Eval(context)[0])) for port in self._grasp_ports]
+        current = [int(round(state[k * _STATE_SIZE])) for k in range(len(commands))]
+        if commands == current:  # nothing to grasp or release (almost every step)
+            return
+        state = state.copy()
+        held = set(current)
+        poses = None
+        for k, command in enumerate(commands):
             row = state[k * _STATE_SIZE : (k + 1) * _STATE_SIZE]
-            current = int(round(row[0]))
-            if command == current:
+            if command == current[k]:
                 continue
-            if current >= 0:  # release (or switch): let the current cube go first
-                held.discard(current)
+            if current[k] >= 0:  # release (or switch): let the current cube go first
+                held.discard(current[k])
                 row[:] = [-1.0, 0, 0, 0, 1, 0, 0, 0]
             if command < 0 or command >= len(self._cube_indices) or command in held:
                 continue
+            if poses is None:
+                poses = self._poses.Eval(context)
             X_WH = self._holder_pose(poses, k)
-            X_WC = poses[int(self._cube_indices[command])]
+            X_WC = poses[self._cube_rows[command]]
             distance = np.linalg.norm(X_WC.translation() - X_WH.translation())
             if distance > self._capture_distance:
                 continue
@@ -224,31 +242,40 @@ class SpatialForceAttachment(LeafSystem):
             if poses is None:
                 poses = self._poses.Eval(context)
                 velocities = self._velocities.Eval(context)
-            quat = Quaternion(row[4:8] / np.linalg.norm(row[4:8]))
-            X_HC = RigidTransform(RotationMatrix(quat), row[1:4])
-            body = self._cube_indices[cube]
-            X_WC, V_WC = poses[int(body)], velocities[int(body)]
-            X_WH = self._holder_pose(poses, k)
-            V_WH = self._holder_velocity(poses, velocities, k)
-            if self._square[k] is not None:
-                X_HC = RigidTransform(
-                    X_WH.rotation().inverse() @ square_rotation(X_WC.rotation(), self._square[k]),
-                    X_HC.translation(),
-                )
-            f, tau = attachment_wrench(
-                X_WH, V_WH, X_WC, V_WC, X_HC, self._masses[cube], self._inertias[cube], self._omega
+            body, holder = self._cube_rows[cube], self._holder_rows[k]
+            X_WC, V_WC = poses[body], velocities[body]
+            X_WB, V_WB = poses[holder], velocities[holder]
+            X_WH = X_WB @ self._X_BH[k]
+            if self._square[k] is None:
+                quat = Quaternion(row[4:8] / np.linalg.norm(row[4:8]))
+                X_WCdes = X_WH @ RigidTransform(RotationMatrix(quat), row[1:4])
+                p_des, R_des = X_WCdes.translation(), X_WCdes.rotation()
+            else:
+                p_des = X_WH @ row[1:4]
+                R_des = square_rotation(X_WC.rotation(), self._square[k])
+            # The holder body's motion at the cube's goal point.
+            V_des = V_WB.Shift(p_des - X_WB.translation())
+            f, tau = spring_wrench(
+                p_des,
+                R_des,
+                V_des,
+                X_WC,
+                V_WC,
+                self._masses[cube],
+                self._inertias[cube],
+                self._omega,
             )
-            on_cube = ExternallyAppliedSpatialForce_[float]()
-            on_cube.body_index = body
+            on_cube = _Force()
+            on_cube.body_index = self._cube_indices[cube]
             on_cube.p_BoBq_B = np.zeros(3)
             on_cube.F_Bq_W = SpatialForce(tau, f)
             forces.append(on_cube)
             # Reaction on the holder's body, applied at the cube's position.
-            holder_body = self._holder_bodies[k]
-            X_WB = poses[int(holder_body)]
-            reaction = ExternallyAppliedSpatialForce_[float]()
-            reaction.body_index = holder_body
-            reaction.p_BoBq_B = X_WB.inverse() @ X_WC.translation()
+            reaction = _Force()
+            reaction.body_index = self._holder_bodies[k]
+            reaction.p_BoBq_B = X_WB.rotation().inverse() @ (
+                X_WC.translation() - X_WB.translation()
+            )
             reaction.F_Bq_W = SpatialForce(-tau, -f)
             forces.append(reaction)
         output.set_value(forces)
