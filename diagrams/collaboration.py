@@ -16,6 +16,7 @@ logger says the task is done (or to its duration, a timeout) and returns a
 from __future__ import annotations
 
 import dataclasses as dc
+import gc
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -678,16 +679,23 @@ def simulate(
     simulator.set_monitor(monitor)
     simulator.Initialize()
     initial = cube_poses(built, context)
+    # Python's cycle collector would otherwise rescan every long-lived object (the modules, the
+    # diagram) many times a simulated second; the loop's own garbage is still collected.
+    gc.collect()
+    gc.freeze()
     start = time.perf_counter()
     t = context.get_time()
     chunk = 0.1
-    while t < duration - 1e-12:
-        t = min(duration, t + chunk)
-        status = simulator.AdvanceTo(t)
-        if progress is not None:
-            progress(context.get_time(), duration)
-        if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
-            break
+    try:
+        while t < duration - 1e-12:
+            t = min(duration, t + chunk)
+            status = simulator.AdvanceTo(t)
+            if progress is not None:
+                progress(context.get_time(), duration)
+            if status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition:
+                break
+    finally:
+        gc.unfreeze()
     wall = time.perf_counter() - start
     if built.visualizer is not None and html is not None:
         built.visualizer.StopRecording()

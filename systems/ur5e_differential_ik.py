@@ -206,8 +206,9 @@ def tool_yaw(R: RotationMatrix) -> float:
 class ArmKinematics:
     """The arm-only plant (UR5e + gripper, base welded at ``X_W_base``) and one diff-IK step.
 
-    Its plant context is scratch space: every call sets the positions it uses first, so one
-    instance serves any number of simulation contexts.
+    Its plant context is scratch space: every call sets the positions it uses first (unless they
+    are already those, which keeps Drake's cached kinematics), so one instance serves any number
+    of simulation contexts.
     """
 
     def __init__(self, X_W_base: RigidTransform, home: np.ndarray, time_step: float):
@@ -215,6 +216,7 @@ class ArmKinematics:
         _, gripper = ur5e_model.add_ur5e_with_gripper(self.plant, X_W_base)
         self.plant.Finalize()
         self._context = self.plant.CreateDefaultContext()
+        self._q = np.full(self.plant.num_positions(), np.nan)  # the scratch context's joints
         self.tcp = self.plant.GetFrameByName("tcp", gripper)
         self.lower = np.asarray(ur5e_model.UR5E_POSITION_LOWER)
         self.upper = np.asarray(ur5e_model.UR5E_POSITION_UPPER)
@@ -227,14 +229,19 @@ class ArmKinematics:
         p.set_nominal_joint_position(np.asarray(home, dtype=float))
         self.parameters = p
 
+    def _set_positions(self, q: np.ndarray) -> None:
+        if not np.array_equal(q, self._q):
+            self.plant.SetPositions(self._context, q)
+            self._q = np.array(q, dtype=float)
+
     def tcp_pose(self, q: np.ndarray) -> RigidTransform:
-        self.plant.SetPositions(self._context, q)
+        self._set_positions(q)
         return self.tcp.CalcPoseInWorld(self._context)
 
     def joint_rates(self, q: np.ndarray, twist_W: np.ndarray) -> np.ndarray:
         """Joint velocities that give the TCP the spatial velocity ``twist_W`` = [w; v]
         (world frame) at ``q``; large near a singularity."""
-        self.plant.SetPositions(self._context, q)
+        self._set_positions(q)
         world = self.plant.world_frame()
         J = self.plant.CalcJacobianSpatialVelocity(
             self._context, JacobianWrtVariable.kV, self.tcp, np.zeros(3), world, world
@@ -245,7 +252,7 @@ class ArmKinematics:
         """Joint velocities that take the TCP from its pose at ``q`` to ``p_target`` with the
         tool down at heading ``yaw_target`` in one time step (Drake's QP enforces the joint
         limits and keeps the twist's direction, slowing down if it must); zeros if it fails."""
-        self.plant.SetPositions(self._context, q)
+        self._set_positions(q)
         X_des = RigidTransform(tool_down_rotation(yaw_target), p_target)
         result = DoDifferentialInverseKinematics(
             self.plant, self._context, X_des, self.tcp, self.parameters
@@ -345,7 +352,7 @@ class PickPlaceController:
     def desired_state(self, x: np.ndarray, t: float) -> np.ndarray:
         """``[q, v]`` at time ``t``: the commanded joints interpolated since the last update."""
         elapsed = min(max(t - x[_T_UPDATE], 0.0), self.dt)
-        q = np.clip(x[_Q] + x[_V] * elapsed, self.kin.lower, self.kin.upper)
+        q = np.minimum(np.maximum(x[_Q] + x[_V] * elapsed, self.kin.lower), self.kin.upper)
         return np.concatenate([q, x[_V]])
 
     def status(self, x: np.ndarray, held: int) -> np.ndarray:
@@ -375,7 +382,7 @@ class PickPlaceController:
         x = x_old.copy()
         # The commanded joints at t: where the last update's velocity has taken them.
         elapsed = min(max(t - x[_T_UPDATE], 0.0), self.dt)
-        x[_Q] = np.clip(x[_Q] + x[_V] * elapsed, self.kin.lower, self.kin.upper)
+        x[_Q] = np.minimum(np.maximum(x[_Q] + x[_V] * elapsed, self.kin.lower), self.kin.upper)
         x[_T_UPDATE] = t
         poses = np.asarray(cube_poses, dtype=float).reshape(-1, 4)
         X_now = self.kin.tcp_pose(x[_Q])
