@@ -60,6 +60,7 @@ from __future__ import annotations
 import dataclasses as dc
 import functools
 
+import numba
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
@@ -171,18 +172,181 @@ def reference_parameters(kind: str) -> dict:
     raise ValueError(f"reference must be one of {REFERENCES}, got {kind!r}")
 
 
-def repulsion(x: np.ndarray, obstacles: np.ndarray, krep: float, rho0: float) -> np.ndarray:
+def repulsion(x, obstacles, krep: float, rho0: float) -> np.ndarray:
     """Sum of the Khatib-style repulsive velocities of obstacle points (M, 3) on the hand at x."""
-    if len(obstacles) == 0:
-        return np.zeros(3)
-    d = x - obstacles
-    rho = np.sqrt(np.einsum("ij,ij->i", d, d))
-    near = rho < rho0
-    if not near.any():
-        return np.zeros(3)
-    r = np.maximum(rho[near], 1e-6)
-    gain = krep * rho0 * rho0 * (1.0 / r - 1.0 / rho0) / r
-    return gain @ d[near]
+    x = np.asarray(x, dtype=float).reshape(3)
+    obstacles = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    out = np.zeros(3)
+    _add_repulsion(x, obstacles, float(krep), float(rho0), out)
+    return out
+
+
+# ------------------------------------------------------------------- compiled kernels (numba)
+# One integration step's arithmetic, element by element: compiled it takes a few microseconds
+# instead of some 30-50 us of numpy calls on 3- and 9-vectors. The 3x3 solve is Gaussian
+# elimination with partial pivoting (LAPACK's method), equal to np.linalg.solve to rounding.
+
+
+@numba.njit(cache=True, nogil=True)
+def _add_repulsion(x, obstacles, krep, rho0, out):  # pragma: no cover (compiled)
+    """out += the repulsion of :func:`repulsion` (rows with rho >= rho0 add nothing)."""
+    for k in range(obstacles.shape[0]):
+        d0, d1, d2 = x[0] - obstacles[k, 0], x[1] - obstacles[k, 1], x[2] - obstacles[k, 2]
+        rho = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        if rho < rho0:
+            r = max(rho, 1e-6)
+            gain = krep * rho0 * rho0 * (1.0 / r - 1.0 / rho0) / r
+            out[0] += gain * d0
+            out[1] += gain * d1
+            out[2] += gain * d2
+
+
+@numba.njit(cache=True, nogil=True)
+def _solve3(A, b):  # pragma: no cover (compiled)
+    """x with A x = b for a 3x3 A, by Gaussian elimination with partial pivoting (A, b kept)."""
+    M = A.copy()
+    y = b.copy()
+    for k in range(3):
+        p = k
+        for i in range(k + 1, 3):
+            if abs(M[i, k]) > abs(M[p, k]):
+                p = i
+        if p != k:
+            for j in range(3):
+                M[k, j], M[p, j] = M[p, j], M[k, j]
+            y[k], y[p] = y[p], y[k]
+        for i in range(k + 1, 3):
+            f = M[i, k] / M[k, k]
+            for j in range(k + 1, 3):
+                M[i, j] -= f * M[k, j]
+            y[i] -= f * y[k]
+    for k in range(2, -1, -1):
+        s = y[k]
+        for j in range(k + 1, 3):
+            s -= M[k, j] * y[j]
+        y[k] = s / M[k, k]
+    return y
+
+
+@numba.njit(cache=True, nogil=True)
+def _resolve(J, x_dot, d, inv_weights, damping2):  # pragma: no cover (compiled)
+    """theta_dot = d + W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 (x_dot - J d)."""
+    n = J.shape[1]
+    A = np.empty((3, 3))
+    r = np.empty(3)
+    for i in range(3):
+        s = 0.0
+        for j in range(n):
+            s += J[i, j] * d[j]
+        r[i] = x_dot[i] - s
+        for k in range(3):
+            s = 0.0
+            for j in range(n):
+                s += J[i, j] * inv_weights[j] * J[k, j]
+            A[i, k] = s + damping2 if i == k else s
+    y = _solve3(A, r)
+    out = np.empty(n)
+    for j in range(n):
+        w = inv_weights[j]
+        out[j] = d[j] + (J[0, j] * w * y[0] + J[1, j] * w * y[1] + J[2, j] * w * y[2])
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip(qdot, lo, hi):  # pragma: no cover (compiled)
+    """min(max(qdot, lo), hi) per joint, and which joints it changed."""
+    n = qdot.shape[0]
+    bounded = np.empty(n)
+    changed = np.zeros(n, dtype=np.bool_)
+    for j in range(n):
+        v = lo[j] if lo[j] > qdot[j] else qdot[j]
+        v = hi[j] if hi[j] < v else v
+        bounded[j] = v
+        changed[j] = v != qdot[j]
+    return bounded, changed
+
+
+@numba.njit(cache=True, nogil=True)
+def _step_kernel(  # pragma: no cover (compiled)
+    q,
+    x,
+    J,
+    x_des,
+    v_ff,
+    integral,
+    e_prev,
+    has_prev,
+    obstacles,
+    k_null,
+    theta_sec,
+    inv_weights,
+    limits,
+    dt,
+    c_e,
+    c_prev,
+    ki,
+    krep,
+    rho0,
+    damping2,
+    out,
+):
+    """The arithmetic of :meth:`HumanArmCore.step` after the kinematics (x, J at q).
+
+    ``limits`` rows: lower / dt, upper / dt (position limits as speeds), speed limits.
+    Writes [q_next (n), theta_dot (n), integral_next (3), e (3)] into ``out``.
+    """
+    n = J.shape[1]
+    if q.shape[0] != n or theta_sec.shape[0] != n:
+        raise ValueError("q and theta_sec need one entry per joint")
+    if x_des.shape[0] != 3 or v_ff.shape[0] != 3 or integral.shape[0] != 3:
+        raise ValueError("x_des, v_ff and integral need 3 entries")
+    if e_prev.shape[0] != 3 or out.shape[0] != 2 * n + 6:
+        raise ValueError("e_prev needs 3 entries and out 2 n_joints + 6")
+    x_dot = np.empty(3)
+    for i in range(3):
+        e = x_des[i] - x[i]
+        integral_next = integral[i] + e * dt
+        prev = e_prev[i] if has_prev else e
+        # v_ff + Kp e + Ki int(e) + Kd (e - e_prev) / dt, with the constants folded.
+        x_dot[i] = v_ff[i] + c_e * e + ki * integral_next - c_prev * prev
+        out[2 * n + i] = integral_next
+        out[2 * n + 3 + i] = e
+    if obstacles.shape[0] > 0:
+        rep = np.zeros(3)
+        _add_repulsion(x, obstacles, krep, rho0, rep)
+        for i in range(3):
+            x_dot[i] = x_dot[i] + rep[i]
+    d = np.empty(n)
+    lo = np.empty(n)
+    hi = np.empty(n)
+    rate = 1.0 / dt
+    for j in range(n):
+        d[j] = k_null * (theta_sec[j] - q[j])
+        q_dt = q[j] * rate
+        lo[j] = max(limits[0, j] - q_dt, -limits[2, j])
+        hi[j] = min(limits[1, j] - q_dt, limits[2, j])
+    qdot = _resolve(J, x_dot, d, inv_weights, damping2)
+    bounded, held = _clip(qdot, lo, hi)
+    if held.any():
+        # Held joints sit at their bound; the rest of the task velocity goes to the others.
+        for _ in range(n):
+            q_held = np.where(held, bounded, 0.0)
+            rest = np.empty(3)
+            for i in range(3):
+                s = 0.0
+                for j in range(n):
+                    s += J[i, j] * q_held[j]
+                rest[i] = x_dot[i] - s
+            qdot = q_held + _resolve(
+                J, rest, np.where(held, 0.0, d), np.where(held, 0.0, inv_weights), damping2
+            )
+            bounded, changed = _clip(qdot, lo, hi)
+            if not changed.any():
+                break
+            held |= changed
+    for j in range(n):
+        out[j] = q[j] + bounded[j] * dt
+        out[n + j] = bounded[j]
 
 
 @functools.lru_cache(maxsize=8)
@@ -211,6 +375,8 @@ class ReachResult:
 class HumanArmCore:
     """The numerical core: one step of eqs. 1-3 and whole reaches, on an arm-only plant.
 
+    Drake gives the hand's position and Jacobian; the rest of a step runs compiled (numba).
+
     Holds a scratch plant Context of its own (written before every use, so no information
     passes between calls): one core serves any number of callers one at a time.
     """
@@ -226,6 +392,8 @@ class HumanArmCore:
         self.theta_sec = np.asarray(
             human_model.RELAXED_POSTURE if theta_sec is None else theta_sec, dtype=float
         )
+        if self.theta_sec.shape != (N_JOINTS,):
+            raise ValueError(f"theta_sec needs {N_JOINTS} joint angles, got {self.theta_sec.shape}")
         self.plant = arm_plant(self.height)
         self._context = self.plant.CreateDefaultContext()
         self._hand = self.plant.GetFrameByName(human_model.HAND_FRAME)
@@ -234,14 +402,16 @@ class HumanArmCore:
         self.upper = self.plant.GetPositionUpperLimits()
         self.speed_limits = self.plant.GetVelocityUpperLimits()
         self._zero = np.zeros(3)
-        self._damping2 = self.params.damping**2 * np.eye(3)
-        self._inv_weights = 1.0 / np.asarray(self.params.joint_weights, dtype=float)
-        self._rate = 1.0 / self.params.time_step
-        self._c_e = self.params.kp + self.params.kd * self._rate
-        self._c_prev = self.params.kd * self._rate
-        self._lower_dt = self.lower / self.params.time_step
-        self._upper_dt = self.upper / self.params.time_step
-        self._neg_speed = -self.speed_limits
+        p = self.params
+        dt = p.time_step
+        rate = 1.0 / dt
+        self._inv_weights = 1.0 / np.asarray(p.joint_weights, dtype=float)
+        # Rows: the position limits as speeds over one step (lower, upper), the speed limits.
+        self._limits = np.array([self.lower / dt, self.upper / dt, self.speed_limits])
+        # The step's constants: dt, Kp + Kd / dt, Kd / dt, Ki, Krep, rho_0, lambda^2.
+        gains = (dt, p.kp + p.kd * rate, p.kd * rate, p.ki, p.krep, p.influence_distance)
+        self._gains = (*(float(v) for v in gains), float(p.damping) ** 2)
+        self._no_obstacles = np.zeros((0, 3))
 
     def hand_position(self, q) -> np.ndarray:
         """Forward kinematics of the hand (base frame), m."""
@@ -269,6 +439,7 @@ class HumanArmCore:
         e_prev: np.ndarray | None,
         obstacles: np.ndarray | None = None,
         k_null: float | None = None,
+        out: np.ndarray | None = None,
     ):
         """One integration step from q. ``e_prev`` None: the first step (no derivative kick).
 
@@ -276,46 +447,35 @@ class HumanArmCore:
         within the step, are held at that bound and the rest of the task velocity is re-solved
         on the other joints (repeated until none is out of bounds).
 
-        Returns (q_next, theta_dot, integral_next, e, x), x the hand at q.
+        Returns (q_next, theta_dot, integral_next, e, x), x the hand at q; the first four are
+        consecutive views of one array of 2 N_JOINTS + 6 (``out`` when given).
         """
         p = self.params
         x, J = self.hand_jacobian(q)
-        e = x_des - x
-        if e_prev is None:
-            e_prev = e
-        integral = integral + e * p.time_step
-        # v_ff + Kp e + Ki int(e) + Kd (e - e_prev) / dt, with the constants folded.
-        x_dot = v_ff + self._c_e * e + p.ki * integral - self._c_prev * e_prev
-        if obstacles is not None and len(obstacles):
-            x_dot = x_dot + repulsion(x, obstacles, p.krep, p.influence_distance)
-        d = (p.k_null if k_null is None else k_null) * (self.theta_sec - q)
-        qdot = self._resolve(J, x_dot, d, self._inv_weights)
-        q_dt = q * self._rate
-        lo = np.maximum(self._lower_dt - q_dt, self._neg_speed)
-        hi = np.minimum(self._upper_dt - q_dt, self.speed_limits)
-        bounded = np.minimum(np.maximum(qdot, lo), hi)
-        held = bounded != qdot
-        if held.any():
-            for _ in range(N_JOINTS):
-                q_held = np.where(held, bounded, 0.0)  # held joints sit at their bound
-                qdot = q_held + self._resolve(
-                    J,
-                    x_dot - J @ q_held,
-                    np.where(held, 0.0, d),
-                    np.where(held, 0.0, self._inv_weights),
-                )
-                bounded = np.minimum(np.maximum(qdot, lo), hi)
-                out = bounded != qdot
-                if not out.any():
-                    break
-                held |= out
+        if out is None:
+            out = np.empty(2 * N_JOINTS + 6)
+        _step_kernel(
+            np.asarray(q, dtype=float),
+            x,
+            J,
+            np.asarray(x_des, dtype=float),
+            np.asarray(v_ff, dtype=float),
+            np.asarray(integral, dtype=float),
+            x if e_prev is None else np.asarray(e_prev, dtype=float),
+            e_prev is not None,
+            self._no_obstacles
+            if obstacles is None
+            else np.asarray(obstacles, dtype=float).reshape(-1, 3),
+            float(p.k_null if k_null is None else k_null),
+            self.theta_sec,
+            self._inv_weights,
+            self._limits,
+            *self._gains,
+            out,
+        )
         # Within the bounds, q_next stays within the limits (up to rounding).
-        return q + bounded * p.time_step, bounded, integral, e, x
-
-    def _resolve(self, J, x_dot, d, inv_weights) -> np.ndarray:
-        """theta_dot = d + W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 (x_dot - J d)."""
-        Jw = J * inv_weights
-        return d + Jw.T @ np.linalg.solve(Jw @ J.T + self._damping2, x_dot - J @ d)
+        n = N_JOINTS
+        return out[:n], out[n : 2 * n], out[2 * n : 2 * n + 3], out[2 * n + 3 : 2 * n + 6], x
 
     def start_posture(self, start, q_seed=None) -> np.ndarray:
         """Joint angles that put the hand at ``start`` (base frame), by Drake IK (1 mm)."""
@@ -465,7 +625,9 @@ class HumanArmGenerator(LeafSystem):
         return (rows - self._p_WB) @ self._R_BW.T
 
     def _update(self, context, discrete_state):
-        s = context.get_discrete_state(self._state).get_value()
+        # A writable copy of the state: the compiled step then sees the same array types here
+        # as in offline reaches (one compilation).
+        s = context.get_discrete_state(self._state).get_value().copy()
         x_des = self._to_base(np.asarray(self._ref.Eval(context)))
         v_ff = (
             self._R_BW @ np.asarray(self._ref_v.Eval(context))
@@ -473,11 +635,12 @@ class HumanArmGenerator(LeafSystem):
             else np.zeros(3)
         )
         e_prev = s[_STATE["e"]] if s[_STARTED] > 0.5 else None
-        q_next, qdot, integral, e, _x = self._core.step(
+        out = np.empty(_STATE_SIZE)  # [q_next, qdot, integral, e] from the step, then started
+        self._core.step(
             s[_STATE["q"]], x_des, v_ff, s[_STATE["integral"]], e_prev,
-            self._obstacle_rows(context),
+            self._obstacle_rows(context), out=out[:_STARTED],
         )  # fmt: skip
-        out = np.concatenate([q_next, qdot, integral, e, [1.0]])
+        out[_STARTED] = 1.0
         discrete_state.set_value(self._state, out)
 
     def _calc_desired_state(self, context, output):

@@ -149,6 +149,48 @@ class HumanReach:
         norm = np.maximum(np.linalg.norm(tangent, axis=1, keepdims=True), 1e-12)
         return x, tangent / norm * speed[:, None]
 
+    @functools.cached_property
+    def _constants(self):
+        """start, delta (start to endpoint) and the horizontal unit ``left`` as Python floats,
+        for :meth:`reference_at`."""
+        delta, left = self._frames()
+        return tuple(self.start.tolist()), tuple(delta.tolist()), (float(left[0]), float(left[1]))
+
+    def reference_at(self, t: float) -> tuple[list[float], list[float]]:
+        """The reference position and velocity at one time ``t`` (s from onset), as lists.
+
+        :meth:`reference` and :meth:`path` written out on Python floats for one time (equal
+        to them to rounding): a few microseconds instead of tens for numpy on one-row arrays.
+        """
+        t = float(t)
+        duration = self.duration
+        tau = min(max(t / duration, 0.0), 1.0)
+        (table_tau, table_s, table_ds), (table_u, arc) = self._tables
+        length = float(arc[-1])
+        s = float(np.interp(tau, table_tau, table_s)) * length
+        speed = float(np.interp(tau, table_tau, table_ds)) * length / duration
+        if t < 0 or t > duration:
+            speed = 0.0
+        u = min(max(float(np.interp(s, arc, table_u)), 0.0), 1.0)
+        # The path at u and its tangent: the lift acts on z, the bow along ``left`` (horizontal).
+        (sx, sy, sz), (dx, dy, dz), (lx, ly) = self._constants
+        lift = self.lift * _LIFT_GAIN * (u * u) * (1.0 - u) ** 3
+        dlift = self.lift * _LIFT_GAIN * u * ((1.0 - u) * (1.0 - u)) * (2.0 - 5.0 * u)
+        bow, dbow = self.bow * 4.0 * u * (1.0 - u), self.bow * 4.0 * (1.0 - 2.0 * u)
+        if self.hump == 0.0:
+            x = [sx + u * dx + bow * lx, sy + u * dy + bow * ly, sz + u * dz + lift]
+            tx, ty, tz = dx + dbow * lx, dy + dbow * ly, dz + dlift
+        else:
+            # The hump on z; the horizontal motion eased in and out (smoothstep).
+            w = 2.0 * u - 1.0
+            lift = lift + self.hump * (1.0 - w**4)
+            dlift = dlift - self.hump * 8.0 * w**3
+            ease, dease = u * u * (3.0 - 2.0 * u), 6.0 * u * (1.0 - u)
+            x = [sx + ease * dx + bow * lx, sy + ease * dy + bow * ly, sz + u * dz + lift]
+            tx, ty, tz = dease * dx + dbow * lx, dease * dy + dbow * ly, dz + dlift
+        norm = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
+        return x, [tx / norm * speed, ty / norm * speed, tz / norm * speed]
+
     def speed_peak_fraction(self) -> float:
         """Where the reference's speed peaks, as a fraction of the duration (numerically)."""
         t = np.linspace(0.0, self.duration, 1001)

@@ -174,13 +174,19 @@ class SimulatedHumanCore:
 
     def reach_of(self, x) -> tuple[HumanReach, float]:
         """The current movement segment and its start time."""
-        return _reach_from_row(tuple(float(v) for v in x[_SEG : _SEG + 14])), float(x[_T0])
+        row = tuple(np.asarray(x[_SEG : _SEG + 14], dtype=float).tolist())
+        return _reach_from_row(row), float(x[_T0])
+
+    def reference_vector(self, x, t: float) -> np.ndarray:
+        """The hand reference position and velocity at time ``t``, stacked (6,) (world)."""
+        reach, t0 = self.reach_of(x)
+        p, v = reach.reference_at(t - t0)
+        return np.array(p + v)
 
     def reference(self, x, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The hand reference position and velocity at time ``t`` (world, m and m/s)."""
-        reach, t0 = self.reach_of(x)
-        p, v = reach.reference([t - t0])
-        return p[0], v[0]
+        pv = self.reference_vector(x, t)
+        return pv[:3], pv[3:]
 
     def status(self, x) -> np.ndarray:
         mode = int(x[_MODE])
@@ -209,7 +215,7 @@ class SimulatedHumanCore:
         for c in (int(round(robot_status[task.STATUS_HELD])), self.robot_claims(robot_status)):
             if 0 <= c < self.n:
                 ok[c] = False
-        if np.all(np.isfinite(tool)):
+        if ok.any() and np.all(np.isfinite(tool)):  # (none left: the tool changes nothing)
             ok &= np.linalg.norm(cubes - tool, axis=1) > b.robot_clearance
         return ok
 
@@ -293,6 +299,7 @@ class SimulatedHumanCore:
         poses (N, >= 3), the cube the hand holds (-1 none), the robot's tool position (3))."""
         b = self.behaviour
         x = np.array(x, dtype=float)
+        robot_status = np.asarray(robot_status, dtype=float).tolist()  # floats: cheap to read
         cubes = np.asarray(cube_poses, dtype=float).reshape(self.n, -1)[:, :3]
         tool = np.asarray(tool, dtype=float).reshape(3)
         x[_HELD] = float(attached)
@@ -434,8 +441,7 @@ class SimulatedHuman(LeafSystem):
         discrete_state.set_value(self._state, x)
 
     def _calc_reference(self, context, value):
-        p, v = self._core.reference(self._x(context), context.get_time())
-        value.set_value(np.concatenate([p, v]))
+        value.set_value(self._core.reference_vector(self._x(context), context.get_time()))
 
     def _calc_ref(self, context, output: BasicVector):
         output.SetFromVector(self._reference.Eval(context)[:3])

@@ -192,3 +192,70 @@ def test_with_feed_forward_the_arm_tracks_a_minimum_jerk_reference_within_1cm(co
     assert np.linalg.norm(tracked.hand - x_des[:: p.substeps], axis=1).max() <= 0.01
     lagging = core.reach(x_des=x_des)  # the PID alone lags the moving reference
     assert np.linalg.norm(lagging.hand - x_des[:: p.substeps], axis=1).max() > 0.03
+
+
+def _numpy_step(core, q, x_des, v_ff, integral, e_prev, obstacles=None, k_null=None):
+    """Eqs. 1-3 with the limits, written with numpy (the compiled step must agree)."""
+    p = core.params
+    x, J = core.hand_jacobian(q)
+    e = x_des - x
+    e_prev = e if e_prev is None else e_prev
+    integral = integral + e * p.time_step
+    x_dot = v_ff + p.kp * e + p.ki * integral + p.kd * (e - e_prev) / p.time_step
+    if obstacles is not None:
+        x_dot = x_dot + repulsion(x, obstacles, p.krep, p.influence_distance)
+    d = (p.k_null if k_null is None else k_null) * (core.theta_sec - q)
+    inv_w = 1.0 / np.asarray(p.joint_weights)
+
+    def resolve(x_dot, d, inv_w):
+        Jw = J * inv_w
+        return d + Jw.T @ np.linalg.solve(Jw @ J.T + p.damping**2 * np.eye(3), x_dot - J @ d)
+
+    lo = np.maximum((core.lower - q) / p.time_step, -core.speed_limits)
+    hi = np.minimum((core.upper - q) / p.time_step, core.speed_limits)
+    qdot = resolve(x_dot, d, inv_w)
+    bounded = np.clip(qdot, lo, hi)
+    held = bounded != qdot
+    while held.any():
+        q_held = np.where(held, bounded, 0.0)
+        qdot = q_held + resolve(x_dot - J @ q_held, np.where(held, 0, d), np.where(held, 0, inv_w))
+        bounded = np.clip(qdot, lo, hi)
+        out = bounded != qdot
+        if not out.any():
+            break
+        held |= out
+    return q + bounded * p.time_step, bounded, integral, e, x
+
+
+def test_the_compiled_step_agrees_with_the_equations_written_in_numpy(core):
+    rng = np.random.default_rng(3)
+    held = 0
+    for k in range(300):
+        q = rng.uniform(core.lower, core.upper)
+        x = core.hand_position(q)
+        args = (q, x + rng.normal(0, 0.1, 3), rng.normal(0, 0.3, 3), rng.normal(0, 0.01, 3))
+        e_prev = None if k % 5 == 0 else rng.normal(0, 0.02, 3)
+        obstacles = x + rng.normal(0, 0.08, (3, 3)) if k % 2 else None
+        k_null = 0.0 if k % 7 == 0 else None
+        got = core.step(*args, e_prev, obstacles, k_null)
+        want = _numpy_step(core, *args, e_prev, obstacles, k_null)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-9)
+        held += np.any(np.abs(got[1]) >= core.speed_limits - 1e-12)
+    assert 30 < held < 290  # both the free and the speed-limited branches were compared
+
+
+def test_step_writes_into_out_and_rejects_bad_sizes(core):
+    x = core.hand_position(HOME)
+    out = np.full(2 * len(HOME) + 6, np.nan)
+    q_next, qdot, integral, e, _ = core.step(
+        HOME, x + 0.01, np.zeros(3), np.zeros(3), None, out=out
+    )
+    assert np.shares_memory(q_next, out) and np.all(np.isfinite(out))
+    np.testing.assert_array_equal(out, np.concatenate([q_next, qdot, integral, e]))
+    with pytest.raises(ValueError, match="x_des"):
+        core.step(HOME, x[:2], np.zeros(3), np.zeros(3), None)
+    with pytest.raises(ValueError, match="out"):
+        core.step(HOME, x, np.zeros(3), np.zeros(3), None, out=np.empty(5))
+    with pytest.raises(ValueError, match="theta_sec"):
+        HumanArmCore(theta_sec=np.zeros(4))

@@ -107,3 +107,16 @@ def test_the_arm_tracks_the_reference_with_feed_forward():
     err = np.linalg.norm(hand - x[:: core.params.substeps], axis=1)
     assert err.max() < 0.01
     assert np.linalg.norm(hand[-1] - r.endpoint) < 0.003
+
+
+@pytest.mark.parametrize("hump", [0.0, 0.06])
+def test_reference_at_one_time_equals_the_vectorised_reference(hump):
+    rng = np.random.default_rng(11)
+    for k, aim in enumerate(targets(rng, 40)):
+        r = draw_reach(rng, START, aim if k else START, hump=hump)  # k = 0: no motion at all
+        t = np.concatenate([[-0.3, 0.0, r.duration, r.duration + 0.2], rng.uniform(0, 1.2, 40)])
+        x, v = r.reference(t)
+        for i, ti in enumerate(t):
+            xi, vi = r.reference_at(ti)
+            np.testing.assert_allclose(xi, x[i], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(vi, v[i], rtol=0, atol=1e-12)
