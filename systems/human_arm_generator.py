@@ -349,6 +349,33 @@ def _step_kernel(  # pragma: no cover (compiled)
         out[n + j] = bounded[j]
 
 
+@numba.njit(cache=True, nogil=True)
+def _rotate_into(R, a, b, c, out, row):  # pragma: no cover (compiled)
+    """out[row] = R [a, b, c]."""
+    for i in range(3):
+        out[row, i] = R[i, 0] * a + R[i, 1] * b + R[i, 2] * c
+
+
+@numba.njit(cache=True, nogil=True)
+def _inputs_to_base(R_BW, p_WB, x_des_W, v_ff_W, points_W, used, out):  # pragma: no cover
+    """The generator's world-frame inputs in the base frame, in one compiled call per step.
+
+    out[0] = R_BW (x_des_W - p_WB), out[1] = R_BW v_ff_W, and from out[2] on, in order, the
+    obstacle points (rows of the stacked ``points_W``) whose ``used`` > 0.5, R_BW (p - p_WB).
+    Returns how many obstacle rows were written.
+    """
+    x, p = x_des_W, p_WB
+    _rotate_into(R_BW, x[0] - p[0], x[1] - p[1], x[2] - p[2], out, 0)
+    _rotate_into(R_BW, v_ff_W[0], v_ff_W[1], v_ff_W[2], out, 1)
+    m = 0
+    for k in range(used.shape[0]):
+        if used[k] > 0.5:
+            o = points_W[3 * k : 3 * k + 3]
+            _rotate_into(R_BW, o[0] - p[0], o[1] - p[1], o[2] - p[2], out, 2 + m)
+            m += 1
+    return m
+
+
 @functools.lru_cache(maxsize=8)
 def arm_plant(height: float):
     """An arm-only MultibodyPlant of the person (base welded at the origin), built once."""
@@ -412,6 +439,8 @@ class HumanArmCore:
         gains = (dt, p.kp + p.kd * rate, p.kd * rate, p.ki, p.krep, p.influence_distance)
         self._gains = (*(float(v) for v in gains), float(p.damping) ** 2)
         self._no_obstacles = np.zeros((0, 3))
+        # One step now loads (or compiles) the compiled step, so no simulated step pays for it.
+        self.step(self.theta_sec, self.hand_position(self.theta_sec), self._zero, self._zero, None)
 
     def hand_position(self, q) -> np.ndarray:
         """Forward kinematics of the hand (base frame), m."""
@@ -574,9 +603,18 @@ class HumanArmGenerator(LeafSystem):
         super().__init__()
         self._core = HumanArmCore(height, params, theta_sec)
         X = X_W_base if X_W_base is not None else RigidTransform()
-        self._R_BW = X.rotation().matrix().T
+        self._R_BW = np.ascontiguousarray(X.rotation().matrix().T)
         self._p_WB = X.translation().copy()
         self._max_obstacles = int(max_obstacles)
+        # Unconnected optional inputs: no feed-forward, every obstacle row used / none at all.
+        self._zero_velocity = np.zeros(3)
+        self._all_rows = np.ones(self._max_obstacles)
+        self._no_points, self._no_rows = np.zeros(3 * self._max_obstacles), np.zeros(0)
+        # Loads (or compiles) the input transform now, not on the first simulated step.
+        _inputs_to_base(
+            self._R_BW, self._p_WB, self._p_WB, self._zero_velocity, self._no_points,
+            self._all_rows, np.empty((2 + self._max_obstacles, 3)),
+        )  # fmt: skip
 
         self._ref = self.DeclareVectorInputPort("hand_reference", 3)
         self._ref_v = self.DeclareVectorInputPort("hand_reference_velocity", 3)
@@ -607,38 +645,37 @@ class HumanArmGenerator(LeafSystem):
         """Joint position limits (lower, upper), rad."""
         return self._core.lower, self._core.upper
 
-    def _to_base(self, p_W: np.ndarray) -> np.ndarray:
-        return self._R_BW @ (p_W - self._p_WB)
-
     def _initialize(self, context, discrete_state):
         q0 = self._arm_state.Eval(context)[:N_JOINTS]
         s = np.zeros(_STATE_SIZE)
         s[_STATE["q"]] = np.clip(q0, self._core.lower, self._core.upper)
         discrete_state.set_value(self._state, s)
 
-    def _obstacle_rows(self, context) -> np.ndarray | None:
+    def _inputs_B(self, context) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """x_des, v_ff and the used obstacle points (M, 3), in the base frame."""
+        v_ff = self._ref_v.Eval(context) if self._ref_v.HasValue(context) else self._zero_velocity
         if not self._obstacles.HasValue(context):
-            return None
-        rows = np.asarray(self._obstacles.Eval(context)).reshape(self._max_obstacles, 3)
-        if self._obstacle_mask.HasValue(context):
-            rows = rows[np.asarray(self._obstacle_mask.Eval(context)) > 0.5]
-        return (rows - self._p_WB) @ self._R_BW.T
+            points, used = self._no_points, self._no_rows
+        elif self._obstacle_mask.HasValue(context):
+            points, used = self._obstacles.Eval(context), self._obstacle_mask.Eval(context)
+        else:
+            points, used = self._obstacles.Eval(context), self._all_rows
+        rows = np.empty((2 + self._max_obstacles, 3))
+        m = _inputs_to_base(
+            self._R_BW, self._p_WB, self._ref.Eval(context), v_ff, points, used, rows
+        )
+        return rows[0], rows[1], rows[2 : 2 + m]
 
     def _update(self, context, discrete_state):
         # A writable copy of the state: the compiled step then sees the same array types here
         # as in offline reaches (one compilation).
         s = context.get_discrete_state(self._state).get_value().copy()
-        x_des = self._to_base(np.asarray(self._ref.Eval(context)))
-        v_ff = (
-            self._R_BW @ np.asarray(self._ref_v.Eval(context))
-            if self._ref_v.HasValue(context)
-            else np.zeros(3)
-        )
+        x_des, v_ff, obstacles = self._inputs_B(context)
         e_prev = s[_STATE["e"]] if s[_STARTED] > 0.5 else None
         out = np.empty(_STATE_SIZE)  # [q_next, qdot, integral, e] from the step, then started
         self._core.step(
-            s[_STATE["q"]], x_des, v_ff, s[_STATE["integral"]], e_prev,
-            self._obstacle_rows(context), out=out[:_STARTED],
+            s[_STATE["q"]], x_des, v_ff, s[_STATE["integral"]], e_prev, obstacles,
+            out=out[:_STARTED],
         )  # fmt: skip
         out[_STARTED] = 1.0
         discrete_state.set_value(self._state, out)

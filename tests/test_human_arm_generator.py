@@ -259,3 +259,35 @@ def test_step_writes_into_out_and_rejects_bad_sizes(core):
         core.step(HOME, x, np.zeros(3), np.zeros(3), None, out=np.empty(5))
     with pytest.raises(ValueError, match="theta_sec"):
         HumanArmCore(theta_sec=np.zeros(4))
+
+
+def test_the_system_steps_in_the_base_frame_with_the_masked_obstacles():
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.systems.analysis import Simulator
+
+    from systems.human_arm_generator import HumanArmGenerator
+
+    X = RigidTransform(RollPitchYaw(0.0, 0.0, 2.5), [1.2, -0.4, 0.1])
+    system = HumanArmGenerator(max_obstacles=3, X_W_base=X)
+    core = system.core
+    hand_B = core.hand_position(HOME)
+    x_des_B, v_B = hand_B + [0.04, 0.03, 0.02], np.array([0.2, -0.1, 0.05])
+    near_B, masked_B = hand_B + [0.0, 0.08, 0.0], hand_B + [0.03, 0.0, 0.0]
+    context = system.CreateDefaultContext()
+    system.GetInputPort("arm_state").FixValue(context, np.concatenate([HOME, np.zeros(9)]))
+    system.GetInputPort("hand_reference").FixValue(context, X.multiply(x_des_B))
+    system.GetInputPort("hand_reference_velocity").FixValue(context, X.rotation().multiply(v_B))
+    points_W = [X.multiply(p) for p in (masked_B, near_B, hand_B + [1.0, 0.0, 0.0])]
+    system.GetInputPort("obstacle_points").FixValue(context, np.concatenate(points_W))
+    system.GetInputPort("obstacle_mask").FixValue(context, [0.0, 1.0, 1.0])
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.5 * core.params.time_step)  # the update at t = 0 only
+    q_next, qdot, integral, e, _ = core.step(
+        HOME, x_des_B, v_B, np.zeros(3), None, [near_B, hand_B + [1.0, 0.0, 0.0]]
+    )
+    state = context.get_discrete_state(0).get_value()
+    np.testing.assert_allclose(state[:24], np.concatenate([q_next, qdot, integral, e]), atol=1e-12)
+    assert state[24] == 1.0
+    # The masked row was not used: with it the step would differ.
+    with_masked = core.step(HOME, x_des_B, v_B, np.zeros(3), None, [masked_B, near_B])[1]
+    assert np.abs(with_masked - qdot).max() > 1e-3
