@@ -192,3 +192,102 @@ def test_with_feed_forward_the_arm_tracks_a_minimum_jerk_reference_within_1cm(co
     assert np.linalg.norm(tracked.hand - x_des[:: p.substeps], axis=1).max() <= 0.01
     lagging = core.reach(x_des=x_des)  # the PID alone lags the moving reference
     assert np.linalg.norm(lagging.hand - x_des[:: p.substeps], axis=1).max() > 0.03
+
+
+def _numpy_step(core, q, x_des, v_ff, integral, e_prev, obstacles=None, k_null=None):
+    """Eqs. 1-3 with the limits, written with numpy (the compiled step must agree)."""
+    p = core.params
+    x, J = core.hand_jacobian(q)
+    e = x_des - x
+    e_prev = e if e_prev is None else e_prev
+    integral = integral + e * p.time_step
+    x_dot = v_ff + p.kp * e + p.ki * integral + p.kd * (e - e_prev) / p.time_step
+    if obstacles is not None:
+        x_dot = x_dot + repulsion(x, obstacles, p.krep, p.influence_distance)
+    d = (p.k_null if k_null is None else k_null) * (core.theta_sec - q)
+    inv_w = 1.0 / np.asarray(p.joint_weights)
+
+    def resolve(x_dot, d, inv_w):
+        Jw = J * inv_w
+        return d + Jw.T @ np.linalg.solve(Jw @ J.T + p.damping**2 * np.eye(3), x_dot - J @ d)
+
+    lo = np.maximum((core.lower - q) / p.time_step, -core.speed_limits)
+    hi = np.minimum((core.upper - q) / p.time_step, core.speed_limits)
+    qdot = resolve(x_dot, d, inv_w)
+    bounded = np.clip(qdot, lo, hi)
+    held = bounded != qdot
+    while held.any():
+        q_held = np.where(held, bounded, 0.0)
+        qdot = q_held + resolve(x_dot - J @ q_held, np.where(held, 0, d), np.where(held, 0, inv_w))
+        bounded = np.clip(qdot, lo, hi)
+        out = bounded != qdot
+        if not out.any():
+            break
+        held |= out
+    return q + bounded * p.time_step, bounded, integral, e, x
+
+
+def test_the_compiled_step_agrees_with_the_equations_written_in_numpy(core):
+    rng = np.random.default_rng(3)
+    held = 0
+    for k in range(300):
+        q = rng.uniform(core.lower, core.upper)
+        x = core.hand_position(q)
+        args = (q, x + rng.normal(0, 0.1, 3), rng.normal(0, 0.3, 3), rng.normal(0, 0.01, 3))
+        e_prev = None if k % 5 == 0 else rng.normal(0, 0.02, 3)
+        obstacles = x + rng.normal(0, 0.08, (3, 3)) if k % 2 else None
+        k_null = 0.0 if k % 7 == 0 else None
+        got = core.step(*args, e_prev, obstacles, k_null)
+        want = _numpy_step(core, *args, e_prev, obstacles, k_null)
+        for g, w in zip(got, want, strict=True):
+            np.testing.assert_allclose(g, w, rtol=0, atol=1e-9)
+        held += np.any(np.abs(got[1]) >= core.speed_limits - 1e-12)
+    assert 30 < held < 290  # both the free and the speed-limited branches were compared
+
+
+def test_step_writes_into_out_and_rejects_bad_sizes(core):
+    x = core.hand_position(HOME)
+    out = np.full(2 * len(HOME) + 6, np.nan)
+    q_next, qdot, integral, e, _ = core.step(
+        HOME, x + 0.01, np.zeros(3), np.zeros(3), None, out=out
+    )
+    assert np.shares_memory(q_next, out) and np.all(np.isfinite(out))
+    np.testing.assert_array_equal(out, np.concatenate([q_next, qdot, integral, e]))
+    with pytest.raises(ValueError, match="x_des"):
+        core.step(HOME, x[:2], np.zeros(3), np.zeros(3), None)
+    with pytest.raises(ValueError, match="out"):
+        core.step(HOME, x, np.zeros(3), np.zeros(3), None, out=np.empty(5))
+    with pytest.raises(ValueError, match="theta_sec"):
+        HumanArmCore(theta_sec=np.zeros(4))
+
+
+def test_the_system_steps_in_the_base_frame_with_the_masked_obstacles():
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.systems.analysis import Simulator
+
+    from systems.human_arm_generator import HumanArmGenerator
+
+    X = RigidTransform(RollPitchYaw(0.0, 0.0, 2.5), [1.2, -0.4, 0.1])
+    system = HumanArmGenerator(max_obstacles=3, X_W_base=X)
+    core = system.core
+    hand_B = core.hand_position(HOME)
+    x_des_B, v_B = hand_B + [0.04, 0.03, 0.02], np.array([0.2, -0.1, 0.05])
+    near_B, masked_B = hand_B + [0.0, 0.08, 0.0], hand_B + [0.03, 0.0, 0.0]
+    context = system.CreateDefaultContext()
+    system.GetInputPort("arm_state").FixValue(context, np.concatenate([HOME, np.zeros(9)]))
+    system.GetInputPort("hand_reference").FixValue(context, X.multiply(x_des_B))
+    system.GetInputPort("hand_reference_velocity").FixValue(context, X.rotation().multiply(v_B))
+    points_W = [X.multiply(p) for p in (masked_B, near_B, hand_B + [1.0, 0.0, 0.0])]
+    system.GetInputPort("obstacle_points").FixValue(context, np.concatenate(points_W))
+    system.GetInputPort("obstacle_mask").FixValue(context, [0.0, 1.0, 1.0])
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(0.5 * core.params.time_step)  # the update at t = 0 only
+    q_next, qdot, integral, e, _ = core.step(
+        HOME, x_des_B, v_B, np.zeros(3), None, [near_B, hand_B + [1.0, 0.0, 0.0]]
+    )
+    state = context.get_discrete_state(0).get_value()
+    np.testing.assert_allclose(state[:24], np.concatenate([q_next, qdot, integral, e]), atol=1e-12)
+    assert state[24] == 1.0
+    # The masked row was not used: with it the step would differ.
+    with_masked = core.step(HOME, x_des_B, v_B, np.zeros(3), None, [masked_B, near_B])[1]
+    assert np.abs(with_masked - qdot).max() > 1e-3
