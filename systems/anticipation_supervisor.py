@@ -86,6 +86,8 @@ numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates`
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -286,14 +288,17 @@ class SupervisorCore:
     def choose(self, obs: Observation, attempts: np.ndarray) -> tuple[int, int] | None:
         """``(action, cube)`` to start a cycle with, or None to wait (the robot is idle)."""
         prm = self.params
+        phase = obs.human_phase
+        if prm.method == TURN_TAKING:  # the trigger first: the cubes only once it fires
+            waited = obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
+            if not (phase == task.RETREAT or (phase == task.IDLE and waited)):
+                return None
+            cand = candidates(obs, attempts, prm)
+            if not np.any(cand):
+                return None
+            return task.PICK_AND_PLACE, nearest_base(cand, obs.positions, self.base_xy)
         cand = candidates(obs, attempts, prm)
         if not np.any(cand):
-            return None
-        phase = obs.human_phase
-        if prm.method == TURN_TAKING:
-            waited = obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
-            if phase == task.RETREAT or (phase == task.IDLE and waited):
-                return task.PICK_AND_PLACE, nearest_base(cand, obs.positions, self.base_xy)
             return None
         if phase in _BUSY_HUMAN:
             # The person carries its cube to the box: no cube on the table is its target, so
@@ -325,9 +330,9 @@ class SupervisorCore:
 
     def should_abort(self, obs: Observation, cube: int) -> bool:
         """Intent only: the human reaches and the robot's cube became likely."""
-        if self.params.method != INTENT or obs.probabilities is None:
+        if self.params.method != INTENT or obs.human_phase != task.REACH:
             return False
-        if obs.human_phase != task.REACH:
+        if obs.probabilities is None:
             return False
         r = risk(obs.probabilities, obs.positions, obs.valid, self.params.conflict_distance)
         return bool(r[cube] > self.params.likely_threshold)
@@ -336,7 +341,7 @@ class SupervisorCore:
     def step(self, x_old: np.ndarray, obs: Observation) -> np.ndarray:
         """The state after one update period."""
         x = np.asarray(x_old, dtype=float).copy()
-        status = np.asarray(obs.robot_status, dtype=float)
+        status = np.asarray(obs.robot_status, dtype=float).tolist()
         done = status[task.STATUS_DONE] > 0.5
         waiting = status[task.STATUS_WAITING] > 0.5
         robot_phase = int(round(status[task.STATUS_PHASE]))
@@ -468,37 +473,68 @@ class AnticipationSupervisor(LeafSystem):
 
     def observation(self, context) -> Observation:
         """The inputs as the core sees them."""
-        n = self._n
-        positions = np.asarray(self._positions.Eval(context), dtype=float).reshape(n, 3)
-        valid = np.all(np.isfinite(positions), axis=1)
-        if self._confidence.HasValue(context):
-            valid &= np.asarray(self._confidence.Eval(context)) >= self.params.min_confidence
-        with np.errstate(invalid="ignore"):
-            in_box = self._box.contains(positions) & valid
-        probabilities = None
-        if self._probabilities.HasValue(context):
-            probabilities = valid_probabilities(self._probabilities.Eval(context), n)
-        hand = (
-            np.asarray(self._hand.Eval(context), dtype=float)
-            if self._hand.HasValue(context)
-            else np.full(3, np.nan)
-        )
-        phase = float(self._phase.Eval(context)[0])
-        return Observation(
-            t=context.get_time(),
-            probabilities=probabilities,
-            human_phase=int(round(phase)) if np.isfinite(phase) else -1,
-            human_phase_start=float(self._phase_start.Eval(context)[0]),
-            positions=positions,
-            valid=valid,
-            in_box=in_box,
-            hand=hand,
-            robot_status=np.asarray(self._status.Eval(context), dtype=float),
-        )
+        read = _PortObservation(self, context)
+        return Observation(**{f.name: getattr(read, f.name) for f in dc.fields(Observation)})
 
     def _initialize(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._state).SetFromVector(self.core.initial_state())
 
     def _update(self, context, discrete_state):
-        x = self.core.step(self._x(context), self.observation(context))
+        # The inputs are read as the step uses them: most periods need the robot's status and
+        # the human phase only, not the cubes, the hand or the posterior (nor its estimator).
+        x = self.core.step(self._x(context), _PortObservation(self, context))
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+
+class _PortObservation:
+    """The :class:`Observation` of an :class:`AnticipationSupervisor`'s Context, each field
+    read from the input ports on first use (once)."""
+
+    def __init__(self, system: AnticipationSupervisor, context):
+        self._sys, self._context = system, context
+        self.t = context.get_time()
+
+    @functools.cached_property
+    def positions(self) -> np.ndarray:
+        n = self._sys._n
+        return np.asarray(self._sys._positions.Eval(self._context), dtype=float).reshape(n, 3)
+
+    @functools.cached_property
+    def valid(self) -> np.ndarray:
+        valid = np.all(np.isfinite(self.positions), axis=1)
+        confidence = self._sys._confidence
+        if confidence.HasValue(self._context):
+            valid &= np.asarray(confidence.Eval(self._context)) >= self._sys.params.min_confidence
+        return valid
+
+    @functools.cached_property
+    def in_box(self) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return self._sys._box.contains(self.positions) & self.valid
+
+    @functools.cached_property
+    def probabilities(self) -> np.ndarray | None:
+        port = self._sys._probabilities
+        if not port.HasValue(self._context):
+            return None
+        return valid_probabilities(port.Eval(self._context), self._sys._n)
+
+    @functools.cached_property
+    def hand(self) -> np.ndarray:
+        port = self._sys._hand
+        if not port.HasValue(self._context):
+            return np.full(3, np.nan)
+        return np.asarray(port.Eval(self._context), dtype=float)
+
+    @functools.cached_property
+    def human_phase(self) -> int:
+        phase = float(self._sys._phase.Eval(self._context)[0])
+        return int(round(phase)) if math.isfinite(phase) else -1
+
+    @functools.cached_property
+    def human_phase_start(self) -> float:
+        return float(self._sys._phase_start.Eval(self._context)[0])
+
+    @functools.cached_property
+    def robot_status(self) -> np.ndarray:
+        return np.asarray(self._sys._status.Eval(self._context), dtype=float)

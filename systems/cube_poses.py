@@ -25,10 +25,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 def pose_rows(poses: Sequence[RigidTransform]) -> np.ndarray:
     """(N, 4) rows ``[x, y, z, yaw]`` of poses."""
-    if len(poses) == 0:
-        return np.zeros((0, 4))
-    M = np.array([X.GetAsMatrix34() for X in poses])
-    return np.column_stack([M[:, :, 3], np.arctan2(M[:, 1, 0], M[:, 0, 0])])
+    rows = np.empty((len(poses), 4))
+    if len(poses):
+        M = np.array([X.GetAsMatrix34() for X in poses])
+        rows[:, :3] = M[:, :, 3]
+        rows[:, 3] = np.arctan2(M[:, 1, 0], M[:, 0, 0])
+    return rows
 
 
 class CubePoses(LeafSystem):

@@ -30,6 +30,8 @@ class FramePositions(LeafSystem):
         super().__init__()
         self._bodies = [int(f.body().index()) for f in frames]
         self._X_BF = [f.GetFixedPoseInBodyFrame() for f in frames]
+        # A frame that is its body's own has its body's origin: no product per call.
+        self._offset = [None if X.IsExactlyIdentity() else X for X in self._X_BF]
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
         )
@@ -42,7 +44,11 @@ class FramePositions(LeafSystem):
         return [poses[b] @ X for b, X in zip(self._bodies, self._X_BF, strict=True)]
 
     def _calc_positions(self, context, output: BasicVector):
-        output.SetFromVector(np.concatenate([X.translation() for X in self._poses_of(context)]))
+        poses = self._poses.Eval(context)
+        out = output.get_mutable_value()
+        for i, (b, X_BF) in enumerate(zip(self._bodies, self._offset, strict=True)):
+            X = poses[b] if X_BF is None else poses[b] @ X_BF
+            out[3 * i : 3 * i + 3] = X.translation()
 
     def _calc_headings(self, context, output: BasicVector):
         yaws = []

@@ -112,6 +112,17 @@ class BoxRegion:
             & (p[:, 2] <= height)
         )
 
+    def point_in_zone(self, point, margin: float, height: float) -> bool:
+        """:meth:`in_zone` of one point (3,), in plain float arithmetic (the same numbers)."""
+        x, y, z = point
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx, dy = x - self.center[0], y - self.center[1]
+        return bool(
+            abs(c * dx + s * dy) <= self.inner_size[0] / 2 + margin
+            and abs(c * dy - s * dx) <= self.inner_size[1] / 2 + margin
+            and z <= height
+        )
+
     def slots_per_side(self, cube_size: float, min_gap: float = 0.3) -> int:
         """How many box-aligned cubes fit along the box's shorter side with gaps of at least
         ``min_gap`` cube sizes between them and from the walls (4 for 4.5 cm cubes in 26 cm)."""

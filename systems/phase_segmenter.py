@@ -21,7 +21,9 @@ state is its tail), so :class:`PhaseSegmenter` keeps it in its Context.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses as dc
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -50,6 +52,13 @@ class SegmenterParams:
     release_radius: float = 0.10  # m from the release point
     home_radius: float = 0.10  # m from home
     end_lead: float = 0.0  # s subtracted from the end detection time
+
+
+def _distance(a: np.ndarray, b: np.ndarray) -> float:
+    """|a - b| of two 3-vectors: np.linalg.norm's arithmetic (the same dot product), without
+    its per-call overhead."""
+    d = a - b
+    return math.sqrt(d.dot(d))
 
 
 class PhaseSegmenterCore:
@@ -92,16 +101,16 @@ class PhaseSegmenterCore:
         point = np.asarray(point, dtype=float).reshape(3)
         onset_state, onset = self.detector.step(s[_ONSET:], frame, point)
         s[_ONSET:] = onset_state
-        if not np.all(np.isfinite(point)):
+        if not all(map(math.isfinite, point.tolist())):
             return s
         n = int(s[_N])
-        frames, points = s[_HF].copy(), s[_HP].reshape(_K, 3).copy()
+        frames, points = s[_HF], s[_HP].reshape(_K, 3)  # views: the history is updated in s
         if n == _K:
             frames[:-1], points[:-1] = frames[1:].copy(), points[1:].copy()
             n -= 1
         frames[n], points[n] = frame, point
         n += 1
-        s[_N], s[_HF], s[_HP] = n, frames, points.ravel()
+        s[_N] = n
         phase = int(s[_PHASE])
         if onset is not None and phase in (IDLE, GRASP, RELEASE):
             if phase == GRASP:  # a grasp is followed by its transport (see the end rules)
@@ -114,22 +123,27 @@ class PhaseSegmenterCore:
             return s
         if n < 2:
             return s
-        back = min(int(np.searchsorted(frames[:n], frame - p.speed_frames)), n - 2)
+        back = min(bisect.bisect_left(frames[:n].tolist(), frame - p.speed_frames), n - 2)
         dt = (frame - frames[back]) / p.rate
-        if np.linalg.norm(point - points[back]) >= p.slow_speed * dt:
+        if _distance(point, points[back]) >= p.slow_speed * dt:
             s[_FAST] = frame
             return s
-        away = np.linalg.norm(point - self.home) >= p.home_radius
-        ends = {
-            REACH: (away and point[2] < self.grasp_height + p.grasp_height_tol, GRASP),
-            TRANSPORT: (np.linalg.norm(point - self.release_point) < p.release_radius, RELEASE),
-            RETREAT: (np.linalg.norm(point - self.home) < p.home_radius, IDLE),
-        }
-        if phase == TRANSPORT and not ends[TRANSPORT][0] and not away:
-            ends[TRANSPORT] = (True, IDLE)  # it came home without letting go: a given-up grasp
-        if phase in ends and ends[phase][0]:
-            start = max(frame / p.rate - p.end_lead, s[_FAST] / p.rate)
-            s[_PHASE], s[_START] = ends[phase][1], start
+        # Slow: the end rule of the current phase only (the others' distances are unused).
+        nxt = None
+        if phase == REACH:
+            away = _distance(point, self.home) >= p.home_radius
+            if away and point[2] < self.grasp_height + p.grasp_height_tol:
+                nxt = GRASP
+        elif phase == TRANSPORT:
+            if _distance(point, self.release_point) < p.release_radius:
+                nxt = RELEASE
+            elif _distance(point, self.home) < p.home_radius:
+                nxt = IDLE  # it came home without letting go: a given-up grasp
+        elif phase == RETREAT:
+            if _distance(point, self.home) < p.home_radius:
+                nxt = IDLE
+        if nxt is not None:
+            s[_PHASE], s[_START] = nxt, max(frame / p.rate - p.end_lead, s[_FAST] / p.rate)
         return s
 
     def run(self, points, state=None) -> tuple[np.ndarray, np.ndarray]:

@@ -104,12 +104,11 @@ def speed_scale(separation: float, protective: float, band: float) -> float:
     return min((separation - protective) / band, 1.0)
 
 
-def approach_speed(hand: np.ndarray, velocity: np.ndarray, chain: np.ndarray) -> tuple:
+def approach_speed(hand: np.ndarray, velocity: np.ndarray, chain) -> tuple:
     """(separation, approach speed): the hand's distance to the polyline ``chain`` (M, 3) and its
     velocity's component towards the nearest point of it (>= 0; the full speed when touching)."""
-    nearest = nearest_point_on_polyline(hand, chain)
-    d = nearest - hand
-    separation = float(np.linalg.norm(d))
+    d = nearest_point_on_polyline(hand, chain) - hand
+    separation = math.sqrt(d.dot(d))  # np.linalg.norm's arithmetic, without its overhead
     if separation < 1e-9:
         return separation, float(np.linalg.norm(velocity))
     return separation, max(float(np.dot(velocity, d)) / separation, 0.0)
@@ -160,9 +159,11 @@ class SpeedSeparationMonitor(LeafSystem):
         if not (period > 0 and measurement_period > 0):
             raise ValueError("SpeedSeparationMonitor: periods must be positive")
         self._params = params
-        self._robot = [
-            (int(f.body().index()), f.GetFixedPoseInBodyFrame().translation()) for f in robot_frames
-        ]
+        # (body index, the frame's origin in the body, or None where it is the body's own)
+        self._robot = []
+        for f in robot_frames:
+            p_B = f.GetFixedPoseInBodyFrame().translation()
+            self._robot.append((int(f.body().index()), p_B.copy() if np.any(p_B != 0) else None))
         self._k = speed_frames
         self._stale = 1.5 * measurement_period
         self._hand = self.DeclareVectorInputPort("hand_position", 3)
@@ -204,14 +205,14 @@ class SpeedSeparationMonitor(LeafSystem):
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
         t = context.get_time()
-        measured = np.asarray(self._hand.Eval(context), dtype=float)
+        measured = self._hand.Eval(context).tolist()
         k = self._k
-        buffer = x[_HEADER:].reshape(k, 4)
         count = int(x[_COUNT])
-        if np.all(np.isfinite(measured)):
-            last = buffer[-1] if count else None
-            new = last is None or np.any(measured != last[1:]) or t - last[0] >= self._stale - 1e-9
+        if all(map(math.isfinite, measured)):
+            last = x[_HEADER + 4 * (k - 1) : _HEADER + 4 * k].tolist()  # the newest sample
+            new = not count or measured != last[1:] or t - last[0] >= self._stale - 1e-9
             if new:
+                buffer = x[_HEADER:].reshape(k, 4)
                 buffer[:-1] = buffer[1:].copy()
                 buffer[-1] = [t, *measured]
                 count = min(count + 1, k)
@@ -221,7 +222,11 @@ class SpeedSeparationMonitor(LeafSystem):
                 x[_VEL] = hand_velocity(recent[:, 0], recent[:, 1:])
         if count:
             poses = self._poses.Eval(context)
-            chain = np.array([poses[body].multiply(p_B) for body, p_B in self._robot])
+            # A frame that is its body's: the body's translation (multiply by zero, unconverted).
+            chain = [
+                (poses[body].translation() if p_B is None else poses[body].multiply(p_B)).tolist()
+                for body, p_B in self._robot
+            ]
             separation, v_h = approach_speed(x[_HAND], x[_VEL], chain)
             x[_SEPARATION] = separation
             x[_PROTECTIVE] = protective_distance(v_h, self._params)

@@ -47,6 +47,7 @@ All records live in one discrete state vector of fixed capacity (``capacity`` in
 from __future__ import annotations
 
 import dataclasses as dc
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -76,19 +77,33 @@ _AGENT_HEADER = 4  # current phase, cube, start, number of closed intervals
 _NO_SEPARATION = 1e9
 
 
-def nearest_point_on_polyline(point: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """The point of the polyline through ``vertices`` (M >= 2, 3) nearest to ``point`` (3,)."""
-    a, b = vertices[:-1], vertices[1:]
-    ab = b - a
-    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    s = np.clip(np.sum((point - a) * ab, axis=1) / denom, 0.0, 1.0)
-    nearest = a + s[:, None] * ab
-    return nearest[int(np.argmin(np.sum((point - nearest) ** 2, axis=1)))]
+def nearest_point_on_polyline(point, vertices) -> np.ndarray:
+    """The point of the polyline through ``vertices`` (M >= 2, 3) nearest to ``point`` (3,).
+
+    Plain float arithmetic per segment (a few 3-vectors: numpy's per-call overhead would
+    dominate); on a tie the first segment wins, as ``np.argmin``, and so does a NaN distance.
+    """
+    px, py, pz = point.tolist() if isinstance(point, np.ndarray) else point
+    rows = vertices.tolist() if isinstance(vertices, np.ndarray) else vertices
+    ax, ay, az = rows[0]
+    best, best_d2 = None, math.inf
+    for bx, by, bz in rows[1:]:
+        abx, aby, abz = bx - ax, by - ay, bz - az
+        denom = max(abx * abx + aby * aby + abz * abz, 1e-12)
+        s = min(max(((px - ax) * abx + (py - ay) * aby + (pz - az) * abz) / denom, 0.0), 1.0)
+        nx, ny, nz = ax + s * abx, ay + s * aby, az + s * abz
+        dx, dy, dz = px - nx, py - ny, pz - nz
+        d2 = dx * dx + dy * dy + dz * dz
+        if best is None or d2 < best_d2 or (d2 != d2 and best_d2 == best_d2):
+            best, best_d2 = (nx, ny, nz), d2
+        ax, ay, az = bx, by, bz
+    return np.array(best)
 
 
-def point_polyline_distance(point: np.ndarray, vertices: np.ndarray) -> float:
+def point_polyline_distance(point, vertices) -> float:
     """Distance from ``point`` (3,) to the polyline through ``vertices`` (M, 3)."""
-    return float(np.linalg.norm(point - nearest_point_on_polyline(point, vertices)))
+    d = np.asarray(point, dtype=float) - nearest_point_on_polyline(point, vertices)
+    return math.sqrt(d.dot(d))  # np.linalg.norm's own arithmetic, without its overhead
 
 
 @dc.dataclass
@@ -186,7 +201,9 @@ class TaskLogger(LeafSystem):
 
     @staticmethod
     def _frame_data(frame):
-        return int(frame.body().index()), frame.GetFixedPoseInBodyFrame().translation()
+        """(body index, the frame's origin in the body, or None where it is the body's)."""
+        p_B = frame.GetFixedPoseInBodyFrame().translation()
+        return int(frame.body().index()), (p_B.copy() if np.any(p_B != 0.0) else None)
 
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state).value()
@@ -196,43 +213,46 @@ class TaskLogger(LeafSystem):
         return bool(self._x(context)[_FINISHED] > 0.5)
 
     # ----------------------------------------------------------------------------- update
-    def _point(self, poses, data) -> np.ndarray:
+    @staticmethod
+    def _point(poses, data) -> list[float]:
+        """The world position of a frame's origin (the body's own translation when the frame
+        is the body's: the same numbers as ``multiply`` by zero, without the conversion)."""
         body, p_B = data
-        return poses[body].multiply(p_B)
+        return (poses[body].translation() if p_B is None else poses[body].multiply(p_B)).tolist()
 
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
         t = context.get_time()
-        statuses = [port.Eval(context) for port in self._status_ports]
+        statuses = [port.Eval(context).tolist() for port in self._status_ports]
         for k, status in enumerate(statuses):
             self._record_phase(x, k, status)
-        poses = self._poses.Eval(context)
         n, base = self._n, self._cube_base
         positions = self._cube_poses.Eval(context).reshape(n, 4)[:, :3]
         last = x[base + 2 * n : base + 5 * n].reshape(n, 3)
-        speeds = np.sqrt(np.sum((positions - last) ** 2, axis=1)) / self._period
-        speeds[np.isnan(speeds)] = np.inf
-        x[base + 2 * n : base + 5 * n] = positions.reshape(-1)
-        held = {int(round(port.Eval(context)[0])) for port in self._attached_ports}
-        resting = self._box.contains(positions) & (speeds < self._rest_speed)
-        resting &= np.array([i not in held for i in range(n)], dtype=bool)
+        moved = positions - last  # NaN before the first tick: not slow
+        slow = np.sqrt(np.sum(moved * moved, axis=1)) / self._period < self._rest_speed
+        last[:] = positions
+        resting = self._box.contains(positions) & slow
+        for port in self._attached_ports:
+            held = int(round(port.Eval(context)[0]))
+            if 0 <= held < n:
+                resting[held] = False
         flags, since = x[base : base + n], x[base + n : base + 2 * n]
         since[resting & (flags < 0.5)] = t
-        flags[:] = resting.astype(float)
+        flags[:] = resting
         self._same_cube_claims(x, t, statuses[0], context)
         if self._hand is not None and self._robot:
+            poses = self._poses.Eval(context)
             hand = self._point(poses, self._hand)
-            chain = np.array([self._point(poses, d) for d in self._robot])
+            chain = [self._point(poses, d) for d in self._robot]
             x[_MIN_SEPARATION] = min(x[_MIN_SEPARATION], point_polyline_distance(hand, chain))
-            r2 = self._conflict_radius**2
-            near_hand = np.sum((positions - hand) ** 2, axis=1) < r2
-            near_tool = np.sum((positions - chain[-1]) ** 2, axis=1) < r2
-            both = bool(np.any(near_hand & near_tool))
+            both = self._near_one_cube(positions, hand, chain[-1])
             if both and x[_CONFLICT_ON] < 0.5:
                 self._count_conflict(x, statuses[0])
             x[_CONFLICT_ON] = 1.0 if both else 0.0
-            in_zone = self._box.in_zone(np.array([hand, chain[-1]]), *self._zone)
-            together = bool(np.all(in_zone))
+            together = self._box.point_in_zone(hand, *self._zone) and self._box.point_in_zone(
+                chain[-1], *self._zone
+            )
             if together and x[_BOX_ON] < 0.5:
                 x[_BOX_CONFLICTS] += 1
             x[_BOX_ON] = 1.0 if together else 0.0
@@ -244,6 +264,20 @@ class TaskLogger(LeafSystem):
             ends = [s[task.STATUS_PHASE_START] for s in statuses] + list(since)
             x[_FINISH_TIME] = max(ends)
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
+
+    def _near_one_cube(self, positions: np.ndarray, hand, tool) -> bool:
+        """Whether the hand and the tool both lie within ``conflict_radius`` of one cube.
+
+        Farther apart than two radii (with a margin far above rounding) they cannot: the
+        per-cube test runs only when they are close."""
+        r2 = self._conflict_radius**2
+        dx, dy, dz = hand[0] - tool[0], hand[1] - tool[1], hand[2] - tool[2]
+        if dx * dx + dy * dy + dz * dz > 4.0 * r2 * (1.0 + 1e-6):
+            return False
+        to_hand, to_tool = positions - np.asarray(hand), positions - np.asarray(tool)
+        near_hand = np.sum(to_hand * to_hand, axis=1) < r2
+        near_tool = np.sum(to_tool * to_tool, axis=1) < r2
+        return bool(np.any(near_hand & near_tool))
 
     def _robot_cycle(self, x, robot_status) -> float:
         """The robot cycle under way, named by its reach's start; -1 while idle."""
