@@ -9,7 +9,7 @@ import pytest
 from diagrams.collaboration import simulate
 from diagrams.scenario import Scripted, load_scenario
 from systems import packing_task as task
-from systems.task_logger import point_polyline_distance
+from systems.task_logger import nearest_point_on_polyline, point_polyline_distance
 from tests.scripts import human_carry_waypoints
 
 REPO = Path(__file__).resolve().parents[1]
@@ -76,6 +76,11 @@ def test_point_polyline_distance_takes_the_nearest_segment():
     assert point_polyline_distance(np.array([0.5, 0.2, 0.0]), chain) == pytest.approx(0.2)
     assert point_polyline_distance(np.array([1.3, 0.5, 0.0]), chain) == pytest.approx(0.3)
     assert point_polyline_distance(np.array([-0.3, -0.4, 0.0]), chain) == pytest.approx(0.5)
+    # Equidistant from both segments: the first one's point; plain lists work as arrays do.
+    assert nearest_point_on_polyline([1.5, -0.5, 0.0], chain.tolist()).tolist() == [1.0, 0.0, 0.0]
+    assert point_polyline_distance([1.0, 0.5, 0.4], chain) == pytest.approx(0.4)
+    # A degenerate segment (a repeated vertex) is a point.
+    assert point_polyline_distance([0.0, 0.0, 0.3], chain[[0, 0]]) == pytest.approx(0.3)
 
 
 def test_box_region_contains_only_centres_over_the_floor_and_below_the_rim():
