@@ -63,25 +63,65 @@ def _xy(points) -> np.ndarray:
     return p[:, :2]
 
 
+# A term below e^-_LOG_CUTOFF of its group's largest changes the group's sum by less than 1e-21
+# relative (far below a double's resolution): it is skipped, without an exp.
+_LOG_CUTOFF = 50.0
+
+
 @numba.njit(cache=True, nogil=True)
-def _gmm_log_prob(xy, means, a, b, c, log_norm):  # pragma: no cover (compiled)
-    """log sum_k exp(log_norm_k - q_k / 2), q_k the quadratic form [a b/2; b/2 c] of xy - mu_k."""
-    n, m = len(xy), len(means)
-    out = np.empty(n)
-    terms = np.empty(m)
-    for i in range(n):
-        top = -np.inf
-        for k in range(m):
-            dx, dy = xy[i, 0] - means[k, 0], xy[i, 1] - means[k, 1]
-            t = log_norm[k] - 0.5 * ((a[k] * dx + b[k] * dy) * dx + c[k] * dy * dy)
-            terms[k] = t
-            if t > top:
-                top = t
-        total = 0.0
-        for k in range(m):
-            total += np.exp(terms[k] - top)
-        out[i] = top + np.log(total)
-    return out
+def _group_log_probs(pts, modes, starts, out):  # pragma: no cover (compiled)
+    """``out[g, i] = log sum_k exp(t_k)`` at point ``i`` (``pts`` ``(2, N)``: x and y rows)
+    over the modes ``k`` of group ``g`` (rows ``starts[g]:starts[g + 1]`` of ``modes``), with
+    ``t_k = log_norm_k - q_k / 2``, ``q_k`` the quadratic form [a b/2; b/2 c] of the point minus
+    the mean; a mode row is (mean x, mean y, a, b, c, log_norm). Per group: every ``t_k`` and
+    their running maximum over the points (a loop over the points, per mode), then the sum of
+    ``exp(t_k - max)`` per point, in mode order."""
+    n = pts.shape[1]
+    x, y = pts[0], pts[1]
+    terms = np.empty((modes.shape[0], n))
+    for g in range(len(starts) - 1):
+        lo, hi = starts[g], starts[g + 1]
+        top = out[g]
+        for i in range(n):
+            top[i] = -np.inf
+        for k in range(lo, hi):
+            mx, my, a, b, c, log_norm = modes[k]
+            tk = terms[k]
+            for i in range(n):
+                dx, dy = x[i] - mx, y[i] - my
+                t = log_norm - 0.5 * ((a * dx + b * dy) * dx + c * dy * dy)
+                tk[i] = t
+                top[i] = t if t > top[i] else top[i]
+        if hi - lo == 1:  # one mode: its term plus log(exp(0)); NaN where it is not finite
+            for i in range(n):
+                t = terms[lo, i]
+                top[i] = t + 0.0 if np.isfinite(t) else np.nan
+            continue
+        for i in range(n):
+            peak = top[i]
+            total = 0.0
+            for k in range(lo, hi):
+                d = terms[k, i] - peak
+                if d == 0.0:  # the largest term (its exp is 1)
+                    total += 1.0
+                elif not d <= -_LOG_CUTOFF:  # (a NaN goes on to the exp)
+                    total += np.exp(d)
+            top[i] = peak + (0.0 if total == 1.0 else np.log(total))
+
+
+def _factor(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Cholesky factors, inverses) of covariances ``(m, 2, 2)``; raises ``LinAlgError`` for one
+    that is not positive definite. Diagonal ones (the proximity and object priors) in closed
+    form: the square roots and reciprocals of the diagonal, exactly what LAPACK computes for a
+    diagonal matrix (each a single correctly rounded operation), without its call overhead."""
+    flat = cov.reshape(len(cov), 4)
+    diag = flat[:, ::3]
+    if flat[:, 1:3].any() or not (diag > 0).all():
+        return np.linalg.cholesky(cov), np.linalg.inv(cov)
+    chol, inv = np.zeros((len(cov), 4)), np.zeros((len(cov), 4))
+    chol[:, ::3] = np.sqrt(diag)
+    inv[:, ::3] = 1.0 / diag
+    return chol.reshape(-1, 2, 2), inv.reshape(-1, 2, 2)
 
 
 class GaussianMixture2D:
@@ -96,22 +136,36 @@ class GaussianMixture2D:
         cov = np.asarray(covs, dtype=float).reshape(len(mu), 2, 2)
         if len(w) != len(mu) or len(w) == 0:
             raise ValueError("need as many weights as means, at least one")
-        if np.any(w < 0) or w.sum() <= 0 or not np.all(np.isfinite(w)):
+        total = w.sum()
+        if (w < 0).any() or total <= 0 or not np.isfinite(w).all():
             raise ValueError(f"weights must be non-negative and finite with a positive sum: {w}")
-        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))):
+        if not (np.isfinite(mu).all() and np.isfinite(cov).all()):
             raise ValueError("means and covariances must be finite")
-        chol = np.linalg.cholesky(cov)  # raises for a covariance that is not positive definite
-        self.weights = w / w.sum()
+        chol, inv = _factor(cov)  # raises for a covariance that is not positive definite
+        self.weights = w / total
         self.means, self.covs, self.z = mu, cov, float(z)
         self._chol = chol
-        self._inv = np.linalg.inv(cov)
+        self._inv = inv
         self._log_norm = (
             np.log(np.maximum(self.weights, 1e-300))
             - LOG_2PI
             - np.log(chol[:, 0, 0] * chol[:, 1, 1])
         )
+        # The kernel's rows: mean x, mean y, the quadratic form's a, b, c, log_norm.
+        self._modes = np.column_stack(
+            [
+                mu[:, 0],
+                mu[:, 1],
+                inv[:, 0, 0],
+                inv[:, 0, 1] + inv[:, 1, 0],
+                inv[:, 1, 1],
+                self._log_norm,
+            ]
+        )
         for a in (self.weights, self.means, self.covs, self._inv, self._log_norm, self._chol):
             a.setflags(write=False)
+        self._modes.setflags(write=False)
+        self._bounds = np.array([0, len(w)])  # the kernel's group bounds: one group
 
     def __len__(self) -> int:
         return len(self.weights)
@@ -127,16 +181,10 @@ class GaussianMixture2D:
 
     def log_prob(self, points) -> np.ndarray:
         """Log density (1/m^2) at each point's (x, y) (one fused pass: a compiled kernel)."""
-        xy = np.ascontiguousarray(_xy(points), dtype=float)
-        inv = self._inv
-        return _gmm_log_prob(
-            xy,
-            np.ascontiguousarray(self.means),
-            np.ascontiguousarray(inv[:, 0, 0]),
-            np.ascontiguousarray(inv[:, 0, 1] + inv[:, 1, 0]),
-            np.ascontiguousarray(inv[:, 1, 1]),
-            np.ascontiguousarray(self._log_norm),
-        )
+        pts = np.ascontiguousarray(_xy(points).T, dtype=float)
+        out = np.empty((1, pts.shape[1]))
+        _group_log_probs(pts, self._modes, self._bounds, out)
+        return out[0]
 
     def sample(self, rng, n: int) -> np.ndarray:
         """``(n, 3)`` world points on the plane."""
@@ -268,7 +316,8 @@ class PriorWeights:
 
 class MixturePrior:
     """A weighted mixture of priors; components given as None (no data) or with weight 0 drop
-    out and the remaining weights renormalise. ``components``: name -> prior or None."""
+    out and the remaining weights renormalise. ``components``: name -> :class:`GaussianMixture2D`
+    or None."""
 
     def __init__(self, components: dict, weights: dict[str, float]):
         used = {
@@ -283,6 +332,10 @@ class MixturePrior:
         self.weights = np.array([w / total for w, _ in used.values()]) if used else np.zeros(0)
         self.components = tuple(p for _, p in used.values())
         self.z = self.components[0].z if self.components else float("nan")
+        if used:  # the components' kernel rows and group bounds, and their log weights
+            self._modes = np.concatenate([p._modes for p in self.components])
+            self._bounds = np.cumsum([0] + [len(p) for p in self.components])
+            self._log_weights = np.array([np.log(w) for w in self.weights])
 
     @property
     def empty(self) -> bool:
@@ -291,18 +344,16 @@ class MixturePrior:
 
     def log_prob(self, points) -> np.ndarray:
         """Log mixture density (1/m^2); all zeros (flat) when empty."""
-        n = len(_xy(points))
+        pts = np.ascontiguousarray(_xy(points).T, dtype=float)
         if self.empty:
-            return np.zeros(n)
-        c = np.stack(
-            [
-                np.log(w) + p.log_prob(points)
-                for w, p in zip(self.weights, self.components, strict=True)
-            ],
-            axis=1,
-        )
-        top = c.max(axis=1, keepdims=True)
-        return (top + np.log(np.exp(c - top).sum(axis=1, keepdims=True)))[:, 0]
+            return np.zeros(pts.shape[1])
+        # Each component's log density (one compiled pass for all), a row per component, then
+        # the log-sum-exp over the weighted components (down the rows).
+        c = np.empty((len(self.components), pts.shape[1]))
+        _group_log_probs(pts, self._modes, self._bounds, c)
+        c += self._log_weights[:, None]
+        top = c.max(axis=0)
+        return top + np.log(np.exp(c - top).sum(axis=0))
 
     def sample(self, rng, n: int) -> np.ndarray:
         """``(n, 3)`` points: a component drawn by weight, then a point from it."""
@@ -364,7 +415,8 @@ def make_mixture(
 
 
 def grid_log_weights(prior: MixturePrior | GaussianMixture2D | None, cells) -> np.ndarray:
-    """Log-weights over grid cells ``(N, 3)`` (cells are equal squares: the log density).
+    """Log-weights over grid cells ``(N, 3)`` or their ``(N, 2)`` x and y (cells are equal
+    squares: the log density).
 
     None or an empty mixture: zeros (uniform).
     """
@@ -406,6 +458,7 @@ class PriorMixture(LeafSystem):
         super().__init__()
         self._params = params or PriorParams()
         self._cells = np.asarray(grid.cells_world, dtype=float).copy()
+        self._cells_xy = np.ascontiguousarray(self._cells[:, :2])  # what the densities read
         self._z = float(self._cells[0, 2])
         self._max = int(max_objects)
         self._table_half = None if table_half is None else np.asarray(table_half, float).copy()
@@ -519,7 +572,7 @@ class PriorMixture(LeafSystem):
         return self._entry.Eval(context)
 
     def _out_log_weights(self, context, output):
-        output.SetFromVector(grid_log_weights(self.mixture(context), self._cells))
+        output.SetFromVector(grid_log_weights(self.mixture(context), self._cells_xy))
 
     def _out_prior(self, context, value):
         value.set_value(self.mixture(context))
