@@ -70,12 +70,19 @@ def observe_hand(rng, hand, params: MocapParams | None = None) -> np.ndarray:
     return obs
 
 
+def _cross(a, b) -> tuple:
+    """The cross product of 3-vectors ``a`` and ``b`` (floats or arrays of them), component by
+    component: what ``np.cross`` computes, without its per-call cost."""
+    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+
+
 def _perpendicular_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors ``(n, 3)`` perpendicular to unit rays ``d`` ``(n, 3)`` and to each other."""
-    ref = np.where(np.abs(d[:, 2:3]) < 0.9, [[0.0, 0.0, 1.0]], [[1.0, 0.0, 0.0]])
-    e1 = np.cross(d, ref)
+    z_ref = np.abs(d[:, 2]) < 0.9  # the reference axis: z, or x for a steep ray
+    ref = (np.where(z_ref, 0.0, 1.0), np.zeros(len(d)), np.where(z_ref, 1.0, 0.0))
+    e1 = np.column_stack(_cross(d.T, ref))
     e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
-    return e1, np.cross(d, e1)
+    return e1, np.column_stack(_cross(d.T, e1.T))
 
 
 def fixation_schedule(times, fixations) -> tuple[np.ndarray, np.ndarray]:
@@ -119,6 +126,33 @@ def gaze_rays(rng, eyes, points, fixation_ids, params: GazeParams | None = None)
     out = d + np.tan(a[:, :1]) * e1 + np.tan(a[:, 1:]) * e2
     out /= np.linalg.norm(out, axis=1, keepdims=True)
     return np.concatenate([eyes, out], axis=1)
+
+
+def single_gaze_ray(rng, eye, point, params: GazeParams | None = None) -> tuple[float, ...]:
+    """:func:`gaze_rays` for one frame (one fixation), as six floats (origin, unit direction):
+    the same draws and the same arithmetic, done on floats, since numpy's cost per call is what
+    a 3-vector pays; the tangents are numpy's, as there."""
+    p = params or GazeParams()
+    rng = np.random.default_rng(rng)
+    ex, ey, ez = (float(v) for v in np.ravel(eye))
+    px, py, pz = (float(v) for v in np.ravel(point))
+    d = _unit(px - ex, py - ey, pz - ez)
+    ref = (0.0, 0.0, 1.0) if abs(d[2]) < 0.9 else (1.0, 0.0, 0.0)
+    e1 = _unit(*_cross(d, ref))
+    e2 = _cross(d, e1)
+    magnitude = rng.uniform(*p.bias, size=1)
+    phase = rng.uniform(0.0, 2.0 * math.pi, size=1)
+    bias = np.column_stack([magnitude * np.cos(phase), magnitude * np.sin(phase)])
+    a = bias + rng.normal(0.0, p.noise / math.sqrt(2.0), size=(1, 2))
+    t1, t2 = float(np.tan(a[:, :1])[0, 0]), float(np.tan(a[:, 1:])[0, 0])
+    out = _unit(*(d[i] + t1 * e1[i] + t2 * e2[i] for i in range(3)))
+    return ex, ey, ez, *out
+
+
+def _unit(x: float, y: float, z: float) -> tuple[float, float, float]:
+    """(x, y, z) over its length (the length as ``np.linalg.norm`` sums the squares)."""
+    n = math.sqrt(x * x + y * y + z * z)
+    return x / n, y / n, z / n
 
 
 def detect_objects(rng, positions, params: ObjectParams | None = None):

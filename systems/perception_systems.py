@@ -32,8 +32,8 @@ from systems.perception import (
     MocapParams,
     ObjectParams,
     detect_objects,
-    gaze_rays,
     observe_hand,
+    single_gaze_ray,
 )
 
 _MOCAP, _GAZE, _GAZE_BIAS, _OBJECTS, _TORSO = 11, 12, 13, 14, 15  # rng streams
@@ -105,13 +105,13 @@ class MocapHand(_Sampled):
 def gaze_ray(seed: int, frame: int, eye, point, fixation_id: int, params: GazeParams | None = None):
     """The gaze ray (6,) of one frame: the fixation's bias (drawn from its id), then frame noise."""
     p = params or GazeParams()
-    eye = np.asarray(eye, dtype=float).reshape(1, 3)
-    point = np.asarray(point, dtype=float).reshape(1, 3)
     bias_rng = np.random.default_rng([int(seed), _GAZE_BIAS, int(fixation_id)])
-    biased = gaze_rays(bias_rng, eye, point, [0], GazeParams(bias=p.bias, noise=0.0))
+    biased = single_gaze_ray(bias_rng, eye, point, GazeParams(bias=p.bias, noise=0.0))
     noise_rng = np.random.default_rng([int(seed), _GAZE, int(frame)])
-    aim = eye + biased[:, 3:]
-    return gaze_rays(noise_rng, eye, aim, [0], GazeParams(bias=(0.0, 0.0), noise=p.noise))[0]
+    eye, aim = biased[:3], [biased[i] + biased[3 + i] for i in range(3)]
+    return np.array(
+        single_gaze_ray(noise_rng, eye, aim, GazeParams(bias=(0.0, 0.0), noise=p.noise))
+    )
 
 
 class GazeTracker(_Sampled):
