@@ -126,21 +126,30 @@ def _normalise(out):  # pragma: no cover
     return total
 
 
-@numba.njit(cache=True)
-def _nearest_object_mass(cells, weights, objects, r2):  # pragma: no cover (compiled)
-    """Each cell's weight added to its nearest object within sqrt(r2) (ties: the first)."""
+@numba.njit(cache=True, nogil=True)
+def _nearest_object_mass(cells_by_axis, weights, objects, r2):  # pragma: no cover (compiled)
+    """Each cell's weight added to its nearest object within sqrt(r2) (ties: the first).
+
+    ``cells_by_axis`` ``(3, N)``: the cells' x, y and z rows. The nearest object of every cell
+    first (objects in the outer loop: one simple pass over the cells per object), then the
+    weights summed per object in cell order.
+    """
+    x, y, z = cells_by_axis[0], cells_by_axis[1], cells_by_axis[2]
+    n = len(x)
+    best = np.full(n, np.inf)
+    nearest = np.full(n, -1)
+    for k in range(len(objects)):
+        ox, oy, oz = objects[k, 0], objects[k, 1], objects[k, 2]
+        for c in range(n):
+            ex, ey, ez = x[c] - ox, y[c] - oy, z[c] - oz
+            d = ex * ex + ey * ey + ez * ez
+            closer = d < best[c]
+            best[c] = d if closer else best[c]
+            nearest[c] = k if closer else nearest[c]
     out = np.zeros(len(objects))
-    for c in range(len(cells)):
-        best, k_best = np.inf, -1
-        for k in range(len(objects)):
-            d = 0.0
-            for a in range(3):
-                e = cells[c, a] - objects[k, a]
-                d += e * e
-            if d < best:
-                best, k_best = d, k
-        if k_best >= 0 and best <= r2:
-            out[k_best] += weights[c]
+    for c in range(n):
+        if nearest[c] >= 0 and best[c] <= r2:
+            out[nearest[c]] += weights[c]
     return out
 
 
@@ -196,6 +205,17 @@ def _gaussian_weights(
 
 
 @numba.njit(cache=True, nogil=True)
+def _any_within(sums, threshold, prior_w, use_prior, n_dur, n_cells):  # pragma: no cover
+    """Whether a row has sum <= threshold and prior weight > 0."""
+    for j in range(n_dur):
+        base = j * n_cells
+        for c in range(n_cells):
+            if sums[base + c] <= threshold and (prior_w[c] > 0.0 if use_prior else True):
+                return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
 def _gaussian_weights_within(
     sums, threshold, scale, prior_w, use_prior, n_dur, n_cells, out
 ):  # pragma: no cover
@@ -204,8 +224,11 @@ def _gaussian_weights_within(
 
     When a row is accepted its exponent is at most 1/2, so rows past ``_GAUSSIAN_CUTOFF`` weigh
     below e^-49 of it and are skipped without an ``exp``; with none accepted the caller falls
-    back to a quantile tolerance (and :func:`_gaussian_weights` with an offset).
+    back to a quantile tolerance (and :func:`_gaussian_weights` with an offset), so then this
+    returns (0, 0.0) at once, after a pass without an ``exp`` (``out`` is left as it was).
     """
+    if not _any_within(sums, threshold, prior_w, use_prior, n_dur, n_cells):
+        return 0, 0.0
     for c in range(n_cells):
         out[c] = 0.0
     limit = _GAUSSIAN_CUTOFF / scale
@@ -352,7 +375,7 @@ class ObjectProbabilities:
         if ok.any():
             idx = np.flatnonzero(ok)
             per[idx] = _nearest_object_mass(
-                np.ascontiguousarray(cells, dtype=float),
+                np.ascontiguousarray(np.asarray(cells, dtype=float).T),
                 np.ascontiguousarray(weights, dtype=float),
                 np.ascontiguousarray(objects[idx]),
                 float(radius * radius),
@@ -595,7 +618,8 @@ class GridAbc:
         return Posterior(self, out, sums, n_in, int(accepted), eps, fallback, frames, skipped)
 
     def _quantile_threshold(self, sums, pw) -> float:
-        s = sums if pw is None else sums[np.tile(pw > 0, self.n_durations)]
+        """The fallback quantile of the sums of the rows with a prior weight > 0."""
+        s = sums if pw is None or (pw > 0).all() else sums[np.tile(pw > 0, self.n_durations)]
         return float(np.quantile(s, self.fallback_quantile))
 
 
@@ -638,6 +662,8 @@ def _warm_up() -> None:
         _uniform_weights(s, 1.0, prior, use, 2, 2, w)
         _count_within(s, 1.0, prior, use, 2)
         _gaussian_weights(s, 1.0, 0.0, prior, use, 2, 2, w)
+        _gaussian_weights_within(s, 1.0, 1.0, prior, use, 2, 2, w)
+    _nearest_object_mass(np.zeros((3, 2)), w, np.zeros((1, 3)), 1.0)
 
 
 # ------------------------------------------------------------------ direct (reference) form
