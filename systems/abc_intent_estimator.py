@@ -522,22 +522,25 @@ class GridAbc:
 
     # ---- later observations
 
-    def step(self, cache: TrajectoryCache, window: np.ndarray, sums: np.ndarray, point):
+    def step(self, cache: TrajectoryCache, window: np.ndarray, sums: np.ndarray, point, out=None):
         """One observation: returns the new (window vector, sums); the inputs are not changed.
 
-        A NaN point is skipped (counted); the frame count advances either way.
+        A NaN point is skipped (counted; the sums returned are ``sums`` itself); the frame
+        count advances either way. ``out``: an array (not ``sums``) to write the new sums into
+        (None: a new one).
         """
         w = window.copy()
         k = int(w[_K])
         w[_K] = k + 1
         p = np.asarray(point, dtype=float).reshape(3)
-        if not np.all(np.isfinite(p)):
+        if not np.isfinite(p).all():
             w[_N_SKIPPED] += 1
             return w, sums
         n_obs = int(w[_N_OBS])
         slot = _RING + 4 * (n_obs % self.window)
         idx = min(k, N_SAMPLES - 1)
-        out = np.empty_like(sums)
+        if out is None:
+            out = np.empty_like(sums)
         if n_obs >= self.window:
             old = w[slot : slot + 4]
             _step_sums(cache.traj, idx, p, int(old[0]), old[1:].copy(), True, sums, out)
@@ -993,8 +996,11 @@ class AbcIntentEstimator(LeafSystem):
                 small[_MODE], small[_ONSET_FRAME] = _REACHING, onset.frame
                 small[_ONSET_TIME] = onset.time_frames / self._detector.params.rate
         else:
+            # The new sums straight into the state's vector (on input, a copy of the context's:
+            # what stays when the point is skipped).
             cache = context.get_abstract_state(self._cache).get_value()
-            small[win], new_sums = abc.step(cache, small[win], sums, point)
+            into = state.get_mutable_discrete_state(self._sums).get_mutable_value()
+            small[win], _ = abc.step(cache, small[win], sums, point, out=into)
         state.get_mutable_discrete_state(self._small).set_value(small)
         if new_sums is not None:
             state.get_mutable_discrete_state(self._sums).set_value(new_sums)

@@ -82,8 +82,10 @@ class _Sampled(LeafSystem):
         x = context.get_discrete_state(self._xd).get_value()
         frame = int(x[0])
         core_state, measurement = self._sample(context, frame, x[1 : 1 + self._core_size])
-        new = np.concatenate([[frame + 1.0], core_state, measurement])
-        discrete_state.get_mutable_vector(self._xd).set_value(new)
+        new = discrete_state.get_mutable_vector(self._xd).get_mutable_value()  # written in place
+        new[0] = frame + 1.0
+        new[1 : 1 + self._core_size] = core_state
+        new[1 + self._core_size :] = measurement
 
 
 class MocapHand(_Sampled):

@@ -114,14 +114,19 @@ def _factor(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     that is not positive definite. Diagonal ones (the proximity and object priors) in closed
     form: the square roots and reciprocals of the diagonal, exactly what LAPACK computes for a
     diagonal matrix (each a single correctly rounded operation), without its call overhead."""
-    flat = cov.reshape(len(cov), 4)
-    diag = flat[:, ::3]
-    if flat[:, 1:3].any() or not (diag > 0).all():
-        return np.linalg.cholesky(cov), np.linalg.inv(cov)
-    chol, inv = np.zeros((len(cov), 4)), np.zeros((len(cov), 4))
-    chol[:, ::3] = np.sqrt(diag)
-    inv[:, ::3] = 1.0 / diag
-    return chol.reshape(-1, 2, 2), inv.reshape(-1, 2, 2)
+    m = len(cov)
+    flat = cov.reshape(m, 4)
+    if m == 1:
+        a, b, c, d = flat[0].tolist()
+        if b == 0.0 and c == 0.0 and a > 0.0 and d > 0.0:
+            chol = np.array([[[math.sqrt(a), 0.0], [0.0, math.sqrt(d)]]])
+            return chol, np.array([[[1.0 / a, 0.0], [0.0, 1.0 / d]]])
+    elif not flat[:, 1:3].any() and (flat[:, ::3] > 0).all():
+        chol, inv = np.zeros((m, 4)), np.zeros((m, 4))
+        chol[:, ::3] = np.sqrt(flat[:, ::3])
+        inv[:, ::3] = 1.0 / flat[:, ::3]
+        return chol.reshape(m, 2, 2), inv.reshape(m, 2, 2)
+    return np.linalg.cholesky(cov), np.linalg.inv(cov)
 
 
 class GaussianMixture2D:
@@ -152,16 +157,12 @@ class GaussianMixture2D:
             - np.log(chol[:, 0, 0] * chol[:, 1, 1])
         )
         # The kernel's rows: mean x, mean y, the quadratic form's a, b, c, log_norm.
-        self._modes = np.column_stack(
-            [
-                mu[:, 0],
-                mu[:, 1],
-                inv[:, 0, 0],
-                inv[:, 0, 1] + inv[:, 1, 0],
-                inv[:, 1, 1],
-                self._log_norm,
-            ]
-        )
+        self._modes = np.empty((len(w), 6))
+        self._modes[:, :2] = mu
+        self._modes[:, 2] = inv[:, 0, 0]
+        self._modes[:, 3] = inv[:, 0, 1] + inv[:, 1, 0]
+        self._modes[:, 4] = inv[:, 1, 1]
+        self._modes[:, 5] = self._log_norm
         for a in (self.weights, self.means, self.covs, self._inv, self._log_norm, self._chol):
             a.setflags(write=False)
         self._modes.setflags(write=False)
@@ -227,11 +228,15 @@ def gaze_hits(origins, directions, z: float, table_half=None) -> tuple[np.ndarra
     Rays that point upward or level, that are not finite, or whose hit lies off the table
     (``|x| > table_half[0]`` or ``|y| > table_half[1]``; None: no table bound) are ignored.
     """
-    o = np.atleast_2d(np.asarray(origins, dtype=float)).reshape(-1, 3)
-    d = np.atleast_2d(np.asarray(directions, dtype=float)).reshape(-1, 3)
-    finite = np.all(np.isfinite(o), axis=1) & np.all(np.isfinite(d), axis=1)
-    norm = np.linalg.norm(np.where(finite[:, None], d, 0.0), axis=1)
-    dz = np.where(finite & (norm > 0), d[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
+    o = np.asarray(origins, dtype=float).reshape(-1, 3)
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    finite = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+    all_finite = finite.all()  # (the usual case: the window holds finite rays only)
+    norm = np.linalg.norm(d if all_finite else np.where(finite[:, None], d, 0.0), axis=1)
+    if all_finite and (norm > 0).all():
+        dz = d[:, 2] / norm
+    else:
+        dz = np.where(finite & (norm > 0), d[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
     down = finite & (dz < -1e-6) & (o[:, 2] > z)
     idx = np.flatnonzero(down)
     if len(idx) == 0:
@@ -240,8 +245,9 @@ def gaze_hits(origins, directions, z: float, table_half=None) -> tuple[np.ndarra
     hits = o[idx, :2] + s[:, None] * d[idx, :2]
     if table_half is not None:
         h = np.asarray(table_half, dtype=float)
-        on = np.all(np.abs(hits) <= h + 1e-12, axis=1)
-        hits, idx = hits[on], idx[on]
+        on = (np.abs(hits) <= h + 1e-12).all(axis=1)
+        if not on.all():
+            hits, idx = hits[on], idx[on]
     return hits, idx
 
 
@@ -257,20 +263,24 @@ def gaze_prior(
     hits, idx = gaze_hits(origins, directions, z, table_half)
     if len(hits) == 0:
         return None
-    o = np.atleast_2d(np.asarray(origins, dtype=float)).reshape(-1, 3)[idx]
+    o = np.asarray(origins, dtype=float).reshape(-1, 3)[idx]
     mean = hits.mean(axis=0)
     cov = np.cov(hits.T, bias=True) if len(hits) > 1 else np.zeros((2, 2))
-    # The floor: the angular accuracy projected at the mean ray.
+    # The floor: the angular accuracy projected at the mean ray (2 x 2 in floats).
     eye = o.mean(axis=0)
     rel = np.array([mean[0] - eye[0], mean[1] - eye[1], z - eye[2]])
     length = float(np.linalg.norm(rel))
     horizontal = float(np.hypot(rel[0], rel[1]))
-    sin_el = max(abs(rel[2]) / length, 0.2)  # grazing rays: cap the stretch at 5x
+    sin_el = max(abs(float(rel[2])) / length, 0.2)  # grazing rays: cap the stretch at 5x
     across = length * math.tan(floor_angle)
     along = across / sin_el
-    u = rel[:2] / horizontal if horizontal > 1e-9 else np.array([1.0, 0.0])
-    v = np.array([-u[1], u[0]])
-    floor = along**2 * np.outer(u, u) + across**2 * np.outer(v, v)
+    u = (
+        (float(rel[0]) / horizontal, float(rel[1]) / horizontal)
+        if horizontal > 1e-9
+        else (1.0, 0.0)
+    )
+    v = (-u[1], u[0])
+    floor = [[along**2 * (u[i] * u[j]) + across**2 * (v[i] * v[j]) for j in (0, 1)] for i in (0, 1)]
     return normal_prior(mean, gain * cov + floor, z)
 
 
@@ -536,18 +546,15 @@ class PriorMixture(LeafSystem):
 
     def _calc_mixture(self, context, value):
         pose = np.asarray(self._pose.Eval(context)) if self._pose.HasValue(context) else None
-        if pose is not None and not np.all(np.isfinite(pose)):
+        if pose is not None and not np.isfinite(pose).all():
             pose = None
         rays = self.recent_rays(context)
         objects, conf = None, None
         if self._objects.HasValue(context):
             rows = np.asarray(self._objects.Eval(context)).reshape(self._max, 3)
-            valid = (
-                np.asarray(self._mask.Eval(context)) > 0.5
-                if self._mask.HasValue(context)
-                else np.ones(self._max, bool)
-            )
-            valid &= np.all(np.isfinite(rows), axis=1)
+            valid = np.isfinite(rows).all(axis=1)
+            if self._mask.HasValue(context):
+                valid &= np.asarray(self._mask.Eval(context)) > 0.5
             c = (
                 np.asarray(self._conf.Eval(context))
                 if self._conf.HasValue(context)
