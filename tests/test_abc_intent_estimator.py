@@ -11,6 +11,7 @@ from systems.abc_intent_estimator import (
     AbcIntentEstimator,
     GridAbc,
     GridPrior,
+    ObjectProbabilities,
     SurrogateGenerator,
     abc_reject,
     grid_abc_for,
@@ -160,6 +161,36 @@ def test_object_probabilities_give_each_cell_to_the_nearest_object_within_the_ra
     assert probs.normalised().sum() == pytest.approx(1.0)
     masked = post.object_probabilities(objects, radius=0.05, valid=[False, True, True])
     assert masked.per_object[0] == 0.0 and masked.none > 0.9
+
+
+def test_nearest_object_mass_against_a_brute_force_assignment(abc):
+    rng = np.random.default_rng(0)
+    weights = rng.uniform(size=abc.n_cells)
+    objects = abc.cells[rng.choice(abc.n_cells, 12)] + rng.normal(0, 0.01, size=(12, 3))
+    objects[5] = objects[2]  # a tie: the first of the two takes the cells
+    objects[7] = np.nan  # never the nearest
+    d2 = ((abc.cells[:, None, :] - objects[None]) ** 2).sum(axis=2)
+    nearest = np.argmin(np.where(np.isnan(d2), np.inf, d2), axis=1)
+    close = d2[np.arange(abc.n_cells), nearest] <= 0.03**2
+    want = np.bincount(nearest[close], weights[close], minlength=12)
+    probs = ObjectProbabilities.from_weights(weights, abc.cells, objects, 0.03)
+    np.testing.assert_allclose(probs.per_object, want, rtol=1e-12)
+    assert probs.per_object[5] == 0.0 and probs.per_object[7] == 0.0 and want[2] > 0
+    assert probs.none == pytest.approx(weights.sum() - want.sum())
+
+
+def test_step_into_a_given_array_is_the_same_step(abc, start):
+    cache = abc.make_cache(start)
+    window, sums = abc.new_window()
+    for point in cached_row(abc, start, 1500)[:25]:
+        into = np.full_like(sums, np.nan)
+        w_into, s_into = abc.step(cache, window, sums, point, out=into)
+        window, sums = abc.step(cache, window, sums, point)
+        assert s_into is into
+        np.testing.assert_array_equal(w_into, window)
+        np.testing.assert_array_equal(into, sums)
+    skipped, same = abc.step(cache, window, sums, [np.nan] * 3, out=np.empty_like(sums))
+    assert same is sums and skipped[2] == window[2] + 1
 
 
 def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):

@@ -6,10 +6,12 @@ import numpy as np
 
 from systems.perception import (
     GazeParams,
+    _perpendicular_basis,
     detect_objects,
     fixation_schedule,
     gaze_rays,
     observe_hand,
+    single_gaze_ray,
 )
 
 
@@ -69,3 +71,27 @@ def test_object_poses_have_at_most_five_millimetres_of_noise_and_a_confidence():
     assert np.abs(err).max() <= 0.005 + 1e-12
     assert 0.002 < err.std() < 0.003
     assert conf.min() >= 0.7 and conf.max() <= 1.0
+
+
+def test_single_gaze_ray_is_gaze_rays_for_one_frame_to_the_last_bit():
+    rng = np.random.default_rng(4)
+    for k in range(300):
+        eye = rng.normal(size=3) * 0.3 + [0.0, 0.0, 1.2]
+        # every third one nearly vertical: the basis then uses x as its reference axis
+        point = eye + rng.normal(size=3) * [0.01, 0.01, 1.0] if k % 3 == 0 else rng.normal(size=3)
+        params = GazeParams(noise=math.radians(k % 4))
+        want = gaze_rays(np.random.default_rng(k), eye[None], point[None], [0], params)[0]
+        got = single_gaze_ray(np.random.default_rng(k), eye, point, params)
+        np.testing.assert_array_equal(np.array(got), want)
+
+
+def test_perpendicular_basis_is_orthonormal_and_right_handed():
+    d = np.random.default_rng(0).normal(size=(500, 3))
+    d[::5] = [0.0, 0.01, -1.0]  # steep rays
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    e1, e2 = _perpendicular_basis(d)
+    np.testing.assert_allclose(np.linalg.norm(e1, axis=1), 1.0)
+    np.testing.assert_allclose(np.linalg.norm(e2, axis=1), 1.0)
+    np.testing.assert_allclose(np.sum(e1 * d, axis=1), 0.0, atol=1e-15)
+    np.testing.assert_allclose(np.sum(e2 * e1, axis=1), 0.0, atol=1e-15)
+    np.testing.assert_allclose(np.cross(d, e1), e2, atol=1e-15)

@@ -7,7 +7,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from systems.perception import GazeParams, gaze_rays
 from systems.perception_systems import (
+    _GAZE,
+    _GAZE_BIAS,
     GazeTracker,
     MocapCore,
     MocapHand,
@@ -124,3 +127,28 @@ def test_torso_tracker_reports_the_pose_with_5_mm_and_1_degree_noise():
     err = out - pose
     assert np.all(np.abs(err.mean(axis=0)) < [0.0008, 0.0008, 0.003])
     np.testing.assert_allclose(err.std(axis=0), [0.005, 0.005, math.radians(1.0)], rtol=0.12)
+
+
+def test_gaze_ray_is_the_bias_ray_then_the_noise_ray_of_gaze_rays():
+    """The one-frame ray, against its definition through the vectorised model, bit for bit."""
+    rng = np.random.default_rng(3)
+    p = GazeParams()
+    for k in range(200):
+        eye = EYE + rng.normal(size=3) * 0.05
+        point = CUBE + rng.normal(size=3) * 0.2
+        seed, fid = k % 5, k % 7
+        biased = gaze_rays(
+            np.random.default_rng([seed, _GAZE_BIAS, fid]),
+            eye[None],
+            point[None],
+            [0],
+            GazeParams(bias=p.bias, noise=0.0),
+        )
+        want = gaze_rays(
+            np.random.default_rng([seed, _GAZE, k]),
+            eye[None],
+            eye[None] + biased[:, 3:],
+            [0],
+            GazeParams(bias=(0.0, 0.0), noise=p.noise),
+        )[0]
+        np.testing.assert_array_equal(gaze_ray(seed, k, eye, point, fid), want)

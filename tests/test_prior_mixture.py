@@ -8,6 +8,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from systems.prior_mixture import (
+    GaussianMixture2D,
     MixturePrior,
     PriorMixture,
     PriorParams,
@@ -187,6 +188,49 @@ def test_make_mixture_without_gaze_is_the_proximity_object_mixture():
     mix = make_mixture(p, Z, [-0.6, 0.0, 0.0], None, None, objects, [0.9, 0.8])
     assert mix.names == ("proximity", "objects")
     np.testing.assert_allclose(mix.weights, [0.2, 0.8])
+
+
+def log_sum_exp(c):
+    top = c.max(axis=1, keepdims=True)
+    return (top + np.log(np.exp(c - top).sum(axis=1, keepdims=True)))[:, 0]
+
+
+def test_log_prob_is_the_log_sum_exp_of_the_weighted_components_far_and_near():
+    """The compiled pass (which skips terms below e^-50 of the largest) against the plain
+    log-sum-exp of every component's terms, near the modes and metres away."""
+    objs = object_prior(
+        np.random.default_rng(2).uniform(-0.4, 0.2, size=(16, 3)),
+        Z,
+        0.045,
+        np.random.default_rng(3).uniform(0.7, 1.0, size=16),
+    )
+    gaze = PRIORS["gaze"][0]
+    prox = PRIORS["proximity"][0]
+    pts = np.random.default_rng(1).uniform(-1.5, 1.5, size=(4000, 2))
+    pts[:100] = objs.means[np.arange(100) % 16] + 0.01  # at the modes
+    for prior in (objs, gaze, prox):
+        want = log_sum_exp(prior.component_log_probs(pts))
+        np.testing.assert_allclose(prior.log_prob(pts), want, rtol=1e-13, atol=1e-13)
+    mix = MixturePrior({"proximity": prox, "gaze": gaze, "objects": objs}, PriorWeights().as_dict())
+    terms = [
+        np.log(w) + log_sum_exp(p.component_log_probs(pts))
+        for w, p in zip(mix.weights, mix.components, strict=True)
+    ]
+    want = log_sum_exp(np.column_stack(terms))
+    np.testing.assert_allclose(mix.log_prob(pts), want, rtol=1e-13, atol=1e-13)
+    assert np.isnan(mix.log_prob([[np.nan, 0.0]])).all()
+
+
+@pytest.mark.parametrize("m", [1, 16])
+def test_diagonal_covariances_factor_exactly_as_lapack(m):
+    var = np.random.default_rng(m).uniform(1e-4, 0.2, size=(m, 2))
+    covs = var[:, :, None] * np.eye(2)[None]
+    prior = GaussianMixture2D(np.ones(m), np.zeros((m, 2)), covs, Z)
+    np.testing.assert_array_equal(prior._chol, np.linalg.cholesky(covs))
+    np.testing.assert_array_equal(prior._inv, np.linalg.inv(covs))
+    covs[-1, 1, 1] = 0.0  # not positive definite
+    with pytest.raises(np.linalg.LinAlgError):
+        GaussianMixture2D(np.ones(m), np.zeros((m, 2)), covs, Z)
 
 
 # ----------------------------------------------------------------------------- LeafSystem
