@@ -47,6 +47,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 LOG_2PI = math.log(2.0 * math.pi)
+_EYE2 = np.eye(2)
+_EYE2.setflags(write=False)
 DEFAULT_PROXIMITY_COV = 0.1  # m^2: the paper's N(0, 0.1 I)
 DEFAULT_GAZE_WINDOW = 0.3  # s: the paper's window of gaze-table hits
 DEFAULT_GAZE_FLOOR_ANGLE = math.radians(2.5)  # rad: the tracker's per-fixation accuracy
@@ -204,7 +206,7 @@ class GaussianMixture2D:
 def normal_prior(mean_xy, cov, z: float) -> GaussianMixture2D:
     """One Normal on the plane ``z``; ``cov`` a scalar (times I) or a 2 x 2 matrix."""
     cov = np.asarray(cov, dtype=float)
-    cov = cov * np.eye(2) if cov.ndim == 0 else cov.reshape(2, 2)
+    cov = cov * _EYE2 if cov.ndim == 0 else cov.reshape(2, 2)
     return GaussianMixture2D([1.0], [np.asarray(mean_xy, dtype=float)[:2]], [cov], z)
 
 
@@ -299,10 +301,12 @@ def object_prior(
     xy = _xy(p)
     m = len(xy)
     c = np.ones(m) if confidences is None else np.asarray(confidences, dtype=float).reshape(m)
-    c = np.clip(c, min_confidence, 1.0)
-    size = np.broadcast_to(np.asarray(sizes, dtype=float), (m,))
+    c = np.minimum(np.maximum(c, min_confidence), 1.0)  # (np.clip, without its overhead)
+    size = np.asarray(sizes, dtype=float)
+    if size.ndim:
+        size = np.broadcast_to(size, (m,))
     sigma = (size / 2.0) / np.sqrt(c)
-    covs = sigma[:, None, None] ** 2 * np.eye(2)[None]
+    covs = sigma[:, None, None] ** 2 * _EYE2[None]
     return GaussianMixture2D(c, xy, covs, z)
 
 
