@@ -47,6 +47,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 LOG_2PI = math.log(2.0 * math.pi)
+_EYE2 = np.eye(2)
+_EYE2.setflags(write=False)
 DEFAULT_PROXIMITY_COV = 0.1  # m^2: the paper's N(0, 0.1 I)
 DEFAULT_GAZE_WINDOW = 0.3  # s: the paper's window of gaze-table hits
 DEFAULT_GAZE_FLOOR_ANGLE = math.radians(2.5)  # rad: the tracker's per-fixation accuracy
@@ -63,25 +65,70 @@ def _xy(points) -> np.ndarray:
     return p[:, :2]
 
 
+# A term below e^-_LOG_CUTOFF of its group's largest changes the group's sum by less than 1e-21
+# relative (far below a double's resolution): it is skipped, without an exp.
+_LOG_CUTOFF = 50.0
+
+
 @numba.njit(cache=True, nogil=True)
-def _gmm_log_prob(xy, means, a, b, c, log_norm):  # pragma: no cover (compiled)
-    """log sum_k exp(log_norm_k - q_k / 2), q_k the quadratic form [a b/2; b/2 c] of xy - mu_k."""
-    n, m = len(xy), len(means)
-    out = np.empty(n)
-    terms = np.empty(m)
-    for i in range(n):
-        top = -np.inf
-        for k in range(m):
-            dx, dy = xy[i, 0] - means[k, 0], xy[i, 1] - means[k, 1]
-            t = log_norm[k] - 0.5 * ((a[k] * dx + b[k] * dy) * dx + c[k] * dy * dy)
-            terms[k] = t
-            if t > top:
-                top = t
-        total = 0.0
-        for k in range(m):
-            total += np.exp(terms[k] - top)
-        out[i] = top + np.log(total)
-    return out
+def _group_log_probs(pts, modes, starts, out):  # pragma: no cover (compiled)
+    """``out[g, i] = log sum_k exp(t_k)`` at point ``i`` (``pts`` ``(2, N)``: x and y rows)
+    over the modes ``k`` of group ``g`` (rows ``starts[g]:starts[g + 1]`` of ``modes``), with
+    ``t_k = log_norm_k - q_k / 2``, ``q_k`` the quadratic form [a b/2; b/2 c] of the point minus
+    the mean; a mode row is (mean x, mean y, a, b, c, log_norm). Per group: every ``t_k`` and
+    their running maximum over the points (a loop over the points, per mode), then the sum of
+    ``exp(t_k - max)`` per point, in mode order."""
+    n = pts.shape[1]
+    x, y = pts[0], pts[1]
+    terms = np.empty((modes.shape[0], n))
+    for g in range(len(starts) - 1):
+        lo, hi = starts[g], starts[g + 1]
+        top = out[g]
+        for i in range(n):
+            top[i] = -np.inf
+        for k in range(lo, hi):
+            mx, my, a, b, c, log_norm = modes[k]
+            tk = terms[k]
+            for i in range(n):
+                dx, dy = x[i] - mx, y[i] - my
+                t = log_norm - 0.5 * ((a * dx + b * dy) * dx + c * dy * dy)
+                tk[i] = t
+                top[i] = t if t > top[i] else top[i]
+        if hi - lo == 1:  # one mode: its term plus log(exp(0)); NaN where it is not finite
+            for i in range(n):
+                t = terms[lo, i]
+                top[i] = t + 0.0 if np.isfinite(t) else np.nan
+            continue
+        for i in range(n):
+            peak = top[i]
+            total = 0.0
+            for k in range(lo, hi):
+                d = terms[k, i] - peak
+                if d == 0.0:  # the largest term (its exp is 1)
+                    total += 1.0
+                elif not d <= -_LOG_CUTOFF:  # (a NaN goes on to the exp)
+                    total += np.exp(d)
+            top[i] = peak + (0.0 if total == 1.0 else np.log(total))
+
+
+def _factor(cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Cholesky factors, inverses) of covariances ``(m, 2, 2)``; raises ``LinAlgError`` for one
+    that is not positive definite. Diagonal ones (the proximity and object priors) in closed
+    form: the square roots and reciprocals of the diagonal, exactly what LAPACK computes for a
+    diagonal matrix (each a single correctly rounded operation), without its call overhead."""
+    m = len(cov)
+    flat = cov.reshape(m, 4)
+    if m == 1:
+        a, b, c, d = flat[0].tolist()
+        if b == 0.0 and c == 0.0 and a > 0.0 and d > 0.0:
+            chol = np.array([[[math.sqrt(a), 0.0], [0.0, math.sqrt(d)]]])
+            return chol, np.array([[[1.0 / a, 0.0], [0.0, 1.0 / d]]])
+    elif not flat[:, 1:3].any() and (flat[:, ::3] > 0).all():
+        chol, inv = np.zeros((m, 4)), np.zeros((m, 4))
+        chol[:, ::3] = np.sqrt(flat[:, ::3])
+        inv[:, ::3] = 1.0 / flat[:, ::3]
+        return chol.reshape(m, 2, 2), inv.reshape(m, 2, 2)
+    return np.linalg.cholesky(cov), np.linalg.inv(cov)
 
 
 class GaussianMixture2D:
@@ -96,22 +143,32 @@ class GaussianMixture2D:
         cov = np.asarray(covs, dtype=float).reshape(len(mu), 2, 2)
         if len(w) != len(mu) or len(w) == 0:
             raise ValueError("need as many weights as means, at least one")
-        if np.any(w < 0) or w.sum() <= 0 or not np.all(np.isfinite(w)):
+        total = w.sum()
+        if (w < 0).any() or total <= 0 or not np.isfinite(w).all():
             raise ValueError(f"weights must be non-negative and finite with a positive sum: {w}")
-        if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(cov))):
+        if not (np.isfinite(mu).all() and np.isfinite(cov).all()):
             raise ValueError("means and covariances must be finite")
-        chol = np.linalg.cholesky(cov)  # raises for a covariance that is not positive definite
-        self.weights = w / w.sum()
+        chol, inv = _factor(cov)  # raises for a covariance that is not positive definite
+        self.weights = w / total
         self.means, self.covs, self.z = mu, cov, float(z)
         self._chol = chol
-        self._inv = np.linalg.inv(cov)
+        self._inv = inv
         self._log_norm = (
             np.log(np.maximum(self.weights, 1e-300))
             - LOG_2PI
             - np.log(chol[:, 0, 0] * chol[:, 1, 1])
         )
+        # The kernel's rows: mean x, mean y, the quadratic form's a, b, c, log_norm.
+        self._modes = np.empty((len(w), 6))
+        self._modes[:, :2] = mu
+        self._modes[:, 2] = inv[:, 0, 0]
+        self._modes[:, 3] = inv[:, 0, 1] + inv[:, 1, 0]
+        self._modes[:, 4] = inv[:, 1, 1]
+        self._modes[:, 5] = self._log_norm
         for a in (self.weights, self.means, self.covs, self._inv, self._log_norm, self._chol):
             a.setflags(write=False)
+        self._modes.setflags(write=False)
+        self._bounds = np.array([0, len(w)])  # the kernel's group bounds: one group
 
     def __len__(self) -> int:
         return len(self.weights)
@@ -127,16 +184,10 @@ class GaussianMixture2D:
 
     def log_prob(self, points) -> np.ndarray:
         """Log density (1/m^2) at each point's (x, y) (one fused pass: a compiled kernel)."""
-        xy = np.ascontiguousarray(_xy(points), dtype=float)
-        inv = self._inv
-        return _gmm_log_prob(
-            xy,
-            np.ascontiguousarray(self.means),
-            np.ascontiguousarray(inv[:, 0, 0]),
-            np.ascontiguousarray(inv[:, 0, 1] + inv[:, 1, 0]),
-            np.ascontiguousarray(inv[:, 1, 1]),
-            np.ascontiguousarray(self._log_norm),
-        )
+        pts = np.ascontiguousarray(_xy(points).T, dtype=float)
+        out = np.empty((1, pts.shape[1]))
+        _group_log_probs(pts, self._modes, self._bounds, out)
+        return out[0]
 
     def sample(self, rng, n: int) -> np.ndarray:
         """``(n, 3)`` world points on the plane."""
@@ -155,7 +206,7 @@ class GaussianMixture2D:
 def normal_prior(mean_xy, cov, z: float) -> GaussianMixture2D:
     """One Normal on the plane ``z``; ``cov`` a scalar (times I) or a 2 x 2 matrix."""
     cov = np.asarray(cov, dtype=float)
-    cov = cov * np.eye(2) if cov.ndim == 0 else cov.reshape(2, 2)
+    cov = cov * _EYE2 if cov.ndim == 0 else cov.reshape(2, 2)
     return GaussianMixture2D([1.0], [np.asarray(mean_xy, dtype=float)[:2]], [cov], z)
 
 
@@ -179,11 +230,15 @@ def gaze_hits(origins, directions, z: float, table_half=None) -> tuple[np.ndarra
     Rays that point upward or level, that are not finite, or whose hit lies off the table
     (``|x| > table_half[0]`` or ``|y| > table_half[1]``; None: no table bound) are ignored.
     """
-    o = np.atleast_2d(np.asarray(origins, dtype=float)).reshape(-1, 3)
-    d = np.atleast_2d(np.asarray(directions, dtype=float)).reshape(-1, 3)
-    finite = np.all(np.isfinite(o), axis=1) & np.all(np.isfinite(d), axis=1)
-    norm = np.linalg.norm(np.where(finite[:, None], d, 0.0), axis=1)
-    dz = np.where(finite & (norm > 0), d[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
+    o = np.asarray(origins, dtype=float).reshape(-1, 3)
+    d = np.asarray(directions, dtype=float).reshape(-1, 3)
+    finite = np.isfinite(o).all(axis=1) & np.isfinite(d).all(axis=1)
+    all_finite = finite.all()  # (the usual case: the window holds finite rays only)
+    norm = np.linalg.norm(d if all_finite else np.where(finite[:, None], d, 0.0), axis=1)
+    if all_finite and (norm > 0).all():
+        dz = d[:, 2] / norm
+    else:
+        dz = np.where(finite & (norm > 0), d[:, 2] / np.where(norm > 0, norm, 1.0), 0.0)
     down = finite & (dz < -1e-6) & (o[:, 2] > z)
     idx = np.flatnonzero(down)
     if len(idx) == 0:
@@ -192,8 +247,9 @@ def gaze_hits(origins, directions, z: float, table_half=None) -> tuple[np.ndarra
     hits = o[idx, :2] + s[:, None] * d[idx, :2]
     if table_half is not None:
         h = np.asarray(table_half, dtype=float)
-        on = np.all(np.abs(hits) <= h + 1e-12, axis=1)
-        hits, idx = hits[on], idx[on]
+        on = (np.abs(hits) <= h + 1e-12).all(axis=1)
+        if not on.all():
+            hits, idx = hits[on], idx[on]
     return hits, idx
 
 
@@ -209,20 +265,24 @@ def gaze_prior(
     hits, idx = gaze_hits(origins, directions, z, table_half)
     if len(hits) == 0:
         return None
-    o = np.atleast_2d(np.asarray(origins, dtype=float)).reshape(-1, 3)[idx]
+    o = np.asarray(origins, dtype=float).reshape(-1, 3)[idx]
     mean = hits.mean(axis=0)
     cov = np.cov(hits.T, bias=True) if len(hits) > 1 else np.zeros((2, 2))
-    # The floor: the angular accuracy projected at the mean ray.
+    # The floor: the angular accuracy projected at the mean ray (2 x 2 in floats).
     eye = o.mean(axis=0)
     rel = np.array([mean[0] - eye[0], mean[1] - eye[1], z - eye[2]])
     length = float(np.linalg.norm(rel))
     horizontal = float(np.hypot(rel[0], rel[1]))
-    sin_el = max(abs(rel[2]) / length, 0.2)  # grazing rays: cap the stretch at 5x
+    sin_el = max(abs(float(rel[2])) / length, 0.2)  # grazing rays: cap the stretch at 5x
     across = length * math.tan(floor_angle)
     along = across / sin_el
-    u = rel[:2] / horizontal if horizontal > 1e-9 else np.array([1.0, 0.0])
-    v = np.array([-u[1], u[0]])
-    floor = along**2 * np.outer(u, u) + across**2 * np.outer(v, v)
+    u = (
+        (float(rel[0]) / horizontal, float(rel[1]) / horizontal)
+        if horizontal > 1e-9
+        else (1.0, 0.0)
+    )
+    v = (-u[1], u[0])
+    floor = [[along**2 * (u[i] * u[j]) + across**2 * (v[i] * v[j]) for j in (0, 1)] for i in (0, 1)]
     return normal_prior(mean, gain * cov + floor, z)
 
 
@@ -241,10 +301,12 @@ def object_prior(
     xy = _xy(p)
     m = len(xy)
     c = np.ones(m) if confidences is None else np.asarray(confidences, dtype=float).reshape(m)
-    c = np.clip(c, min_confidence, 1.0)
-    size = np.broadcast_to(np.asarray(sizes, dtype=float), (m,))
+    c = np.minimum(np.maximum(c, min_confidence), 1.0)  # (np.clip, without its overhead)
+    size = np.asarray(sizes, dtype=float)
+    if size.ndim:
+        size = np.broadcast_to(size, (m,))
     sigma = (size / 2.0) / np.sqrt(c)
-    covs = sigma[:, None, None] ** 2 * np.eye(2)[None]
+    covs = sigma[:, None, None] ** 2 * _EYE2[None]
     return GaussianMixture2D(c, xy, covs, z)
 
 
@@ -268,7 +330,8 @@ class PriorWeights:
 
 class MixturePrior:
     """A weighted mixture of priors; components given as None (no data) or with weight 0 drop
-    out and the remaining weights renormalise. ``components``: name -> prior or None."""
+    out and the remaining weights renormalise. ``components``: name -> :class:`GaussianMixture2D`
+    or None."""
 
     def __init__(self, components: dict, weights: dict[str, float]):
         used = {
@@ -283,6 +346,10 @@ class MixturePrior:
         self.weights = np.array([w / total for w, _ in used.values()]) if used else np.zeros(0)
         self.components = tuple(p for _, p in used.values())
         self.z = self.components[0].z if self.components else float("nan")
+        if used:  # the components' kernel rows and group bounds, and their log weights
+            self._modes = np.concatenate([p._modes for p in self.components])
+            self._bounds = np.cumsum([0] + [len(p) for p in self.components])
+            self._log_weights = np.array([np.log(w) for w in self.weights])
 
     @property
     def empty(self) -> bool:
@@ -291,18 +358,16 @@ class MixturePrior:
 
     def log_prob(self, points) -> np.ndarray:
         """Log mixture density (1/m^2); all zeros (flat) when empty."""
-        n = len(_xy(points))
+        pts = np.ascontiguousarray(_xy(points).T, dtype=float)
         if self.empty:
-            return np.zeros(n)
-        c = np.stack(
-            [
-                np.log(w) + p.log_prob(points)
-                for w, p in zip(self.weights, self.components, strict=True)
-            ],
-            axis=1,
-        )
-        top = c.max(axis=1, keepdims=True)
-        return (top + np.log(np.exp(c - top).sum(axis=1, keepdims=True)))[:, 0]
+            return np.zeros(pts.shape[1])
+        # Each component's log density (one compiled pass for all), a row per component, then
+        # the log-sum-exp over the weighted components (down the rows).
+        c = np.empty((len(self.components), pts.shape[1]))
+        _group_log_probs(pts, self._modes, self._bounds, c)
+        c += self._log_weights[:, None]
+        top = c.max(axis=0)
+        return top + np.log(np.exp(c - top).sum(axis=0))
 
     def sample(self, rng, n: int) -> np.ndarray:
         """``(n, 3)`` points: a component drawn by weight, then a point from it."""
@@ -364,7 +429,8 @@ def make_mixture(
 
 
 def grid_log_weights(prior: MixturePrior | GaussianMixture2D | None, cells) -> np.ndarray:
-    """Log-weights over grid cells ``(N, 3)`` (cells are equal squares: the log density).
+    """Log-weights over grid cells ``(N, 3)`` or their ``(N, 2)`` x and y (cells are equal
+    squares: the log density).
 
     None or an empty mixture: zeros (uniform).
     """
@@ -406,6 +472,7 @@ class PriorMixture(LeafSystem):
         super().__init__()
         self._params = params or PriorParams()
         self._cells = np.asarray(grid.cells_world, dtype=float).copy()
+        self._cells_xy = np.ascontiguousarray(self._cells[:, :2])  # what the densities read
         self._z = float(self._cells[0, 2])
         self._max = int(max_objects)
         self._table_half = None if table_half is None else np.asarray(table_half, float).copy()
@@ -483,18 +550,15 @@ class PriorMixture(LeafSystem):
 
     def _calc_mixture(self, context, value):
         pose = np.asarray(self._pose.Eval(context)) if self._pose.HasValue(context) else None
-        if pose is not None and not np.all(np.isfinite(pose)):
+        if pose is not None and not np.isfinite(pose).all():
             pose = None
         rays = self.recent_rays(context)
         objects, conf = None, None
         if self._objects.HasValue(context):
             rows = np.asarray(self._objects.Eval(context)).reshape(self._max, 3)
-            valid = (
-                np.asarray(self._mask.Eval(context)) > 0.5
-                if self._mask.HasValue(context)
-                else np.ones(self._max, bool)
-            )
-            valid &= np.all(np.isfinite(rows), axis=1)
+            valid = np.isfinite(rows).all(axis=1)
+            if self._mask.HasValue(context):
+                valid &= np.asarray(self._mask.Eval(context)) > 0.5
             c = (
                 np.asarray(self._conf.Eval(context))
                 if self._conf.HasValue(context)
@@ -519,7 +583,7 @@ class PriorMixture(LeafSystem):
         return self._entry.Eval(context)
 
     def _out_log_weights(self, context, output):
-        output.SetFromVector(grid_log_weights(self.mixture(context), self._cells))
+        output.SetFromVector(grid_log_weights(self.mixture(context), self._cells_xy))
 
     def _out_prior(self, context, value):
         value.set_value(self.mixture(context))
