@@ -33,7 +33,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorStatus
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams import human_model, human_side, scene_models, ur5e_model
@@ -417,11 +417,10 @@ def collaborate(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenar
         builder.Connect(perception.gaze_ray, prior.GetInputPort("gaze_ray"))
         builder.Connect(perception.object_positions, prior.GetInputPort("object_positions"))
         builder.Connect(perception.object_confidence, prior.GetInputPort("object_confidence"))
-        # The prior depends on time (its gaze window): sampled at the observation rate so it
-        # and the posterior are computed once per frame, not at every evaluation.
-        prior_hold = builder.AddNamedSystem("prior_hold", ZeroOrderHold(period, abc.n_cells))
-        builder.Connect(prior.GetOutputPort("prior_log_weights"), prior_hold.get_input_port())
-        builder.Connect(prior_hold.get_output_port(), estimator.GetInputPort("prior_log_weights"))
+        # Evaluated only when the posterior is (the supervisor reads it when it decides).
+        builder.Connect(
+            prior.GetOutputPort("prior_log_weights"), estimator.GetInputPort("prior_log_weights")
+        )
         builder.Connect(perception.hand_position, estimator.GetInputPort("hand_position"))
         builder.Connect(segmenter.GetOutputPort("reach_gate"), estimator.GetInputPort("reach_gate"))
         builder.Connect(perception.object_positions, estimator.GetInputPort("object_positions"))
