@@ -132,6 +132,9 @@ _QUARTER = math.pi / 2
 # The profile plans at this share of tcp_speed; the rest is headroom for the IK to correct its
 # linearisation error each step without the TCP ever exceeding tcp_speed.
 _PLAN_SHARE = 0.98
+# A TCP step (m) and turn (rad) below which the arm is on its target: zero joint velocities,
+# without solving the IK's QP (what it would return, to rounding).
+_STILL = 1e-6
 
 # Layout of the controller's state vector.
 _Q = slice(0, 6)  # commanded joints at the last update
@@ -538,9 +541,11 @@ class PickPlaceController:
         lim = self.limits
         if int(x[_MODE]) in _SEGMENT_MODES:
             length = self._effective_length(x)
-            vmax = min(_PLAN_SHARE * lim.tcp_speed, self._feasible_speed(x, length))
             clock = scale * self.dt  # the segment clock's advance this period
             if clock > 1e-12:
+                vmax = _PLAN_SHARE * lim.tcp_speed
+                if x[_S] < length:  # at the end the profile only stops: no speed limit needed
+                    vmax = min(vmax, self._feasible_speed(x, length))
                 x[_S], x[_SDOT] = trapezoid_step(
                     x[_S], x[_SDOT], length, vmax, lim.tcp_acceleration, clock
                 )
@@ -559,6 +564,8 @@ class PickPlaceController:
         turn = wrap_angle(yaw_des - now[1])
         max_turn = reach / lim.yaw_path_length
         turn = min(max(turn, -max_turn), max_turn)
+        if min(n, reach) < _STILL and abs(turn) < _STILL:  # on target, or stopped by safety:
+            return np.zeros(6)  # no QP for a step of under a micrometre
         return self.kin.step(x[_Q], now[0] + step, now[1] + turn)
 
 

@@ -273,3 +273,22 @@ def test_zero_scale_freezes_the_tool_at_once_and_resuming_completes_the_same_mot
     speeds = np.linalg.norm(np.diff(path[resumed - 1 :], axis=0), axis=1) / DT
     assert np.max(np.diff(speeds)) / DT < 1.5 * 4.5
     assert len(run.log) - resumed > _steps_in(reference, "to_pregrasp") - 25
+
+
+def test_on_target_the_arm_is_given_the_qp_s_answer_zero_without_solving(controller):
+    """Idle at home (and stopped by the safety scale) the commanded velocities are exactly zero;
+    the IK's QP asked for the same (zero) step agrees to rounding."""
+    x = controller.initial_state(controller.home)
+    poses = np.zeros((4, 4))
+    for scale in (1.0, 0.0):
+        x_new = controller.update(x, DT, np.array([task.NONE, -1.0]), poses.ravel(), -1, scale)
+        assert np.array_equal(x_new[6:12], np.zeros(6))
+    X = controller.kin.tcp_pose(controller.home)
+    qp = controller.kin.step(controller.home, X.translation(), tool_yaw(X.rotation()))
+    assert np.abs(qp).max() < 1e-9
+    # Off target by more than the threshold, the QP runs and moves the arm.
+    x_off = x.copy()
+    x_off[15:18] += [0.0, 0.0, 0.01]  # the segment end 1 cm above
+    x_off[12:15] = x_off[15:18]
+    moved = controller.update(x_off, DT, np.array([task.NONE, -1.0]), poses.ravel(), -1, 1.0)
+    assert np.abs(moved[6:12]).max() > 1e-3
