@@ -25,7 +25,7 @@ from pydrake.systems.primitives import MatrixGain, Multiplexer
 from diagrams import human_model, layout, scene_models
 from systems import packing_task
 from systems.frame_positions import FramePositions
-from systems.human_arm_generator import HumanArmCore, HumanArmGenerator
+from systems.human_arm_generator import GeneratorParams, HumanArmCore, HumanArmGenerator
 from systems.perception_systems import GazeTracker, MocapHand, ObjectDetector, TorsoTracker
 from systems.phase_segmenter import PhaseSegmenter, PhaseSegmenterCore, SegmenterParams
 from systems.simulated_human import HumanBehaviour, SimulatedHuman, SimulatedHumanCore
@@ -35,6 +35,9 @@ from systems.simulated_human import HumanBehaviour, SimulatedHuman, SimulatedHum
 RELEASE_RADIUS = 0.17
 #: Robot links (besides the tcp) whose origins repel the simulated person's hand.
 ROBOT_REPELLING_LINKS = ("wrist_1_link", "wrist_2_link", "wrist_3_link")
+#: The arm generator updates this long (s) before each of its periods ends, i.e. just before the
+#: plant step (at the same 120 Hz) that applies its command.
+GENERATOR_LEAD = 1e-6
 
 
 def home_hand_position(scenario) -> np.ndarray:
@@ -124,7 +127,11 @@ def add_simulated_human(builder, handles, scenario, attachment, robot_status, cu
     )
     generator = builder.AddNamedSystem(
         "human_arm_generator",
-        HumanArmGenerator(scenario.human.height, X_W_base=layout.human_base_pose(scenario)),
+        HumanArmGenerator(
+            scenario.human.height,
+            X_W_base=layout.human_base_pose(scenario),
+            offset=GeneratorParams().time_step - GENERATOR_LEAD,
+        ),
     )
     builder.Connect(robot_status, human.GetInputPort("robot_status"))
     builder.Connect(cube_poses, human.GetInputPort("cube_poses"))

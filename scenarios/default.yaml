@@ -27,7 +27,7 @@ robot:
 supervisor:
   method: !Hold {}
 plant_config:
-  time_step: 0.005
+  time_step: 0.008333333333333333  # 1/120 s: steps with the human-arm generator (120 Hz)
   discrete_contact_approximation: sap
   contact_model: point
 simulator_config:

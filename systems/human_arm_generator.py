@@ -587,9 +587,12 @@ class HumanArmGenerator(LeafSystem):
     no obstacles / every row used). Outputs ``desired_state`` (18) [q_cmd, v_cmd] and
     ``hand_position`` (3), the hand at q_cmd.
 
-    State (discrete, updated every ``params.time_step``): q_cmd (9), v_cmd (9), the error's
-    integral (3), the previous error (3), and a started flag. q_cmd is integrated kinematically
-    from the commanded state, not the measured one (no PD lag in the loop).
+    State (discrete, updated every ``params.time_step`` from ``offset`` s on): q_cmd (9), v_cmd
+    (9), the error's integral (3), the previous error (3), and a started flag. q_cmd is
+    integrated kinematically from the commanded state, not the measured one (no PD lag in the
+    loop). A diagram whose plant steps at the same rate sets ``offset`` to just under one period,
+    so each command is computed just before the plant step that applies it (at offset 0 the two
+    events coincide and the plant applies the command of the period before: a period's lag).
     """
 
     def __init__(
@@ -599,6 +602,7 @@ class HumanArmGenerator(LeafSystem):
         theta_sec=None,
         max_obstacles: int = 4,
         X_W_base: RigidTransform | None = None,
+        offset: float = 0.0,
     ):
         super().__init__()
         self._core = HumanArmCore(height, params, theta_sec)
@@ -626,7 +630,7 @@ class HumanArmGenerator(LeafSystem):
         initial[_STATE["q"]] = human_model.HOME_POSTURE
         self._state = self.DeclareDiscreteState(initial)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._core.params.time_step, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._core.params.time_step, offset, self._update)
         ticket = {self.discrete_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
             "desired_state", BasicVector(2 * N_JOINTS), self._calc_desired_state, ticket

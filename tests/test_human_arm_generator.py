@@ -291,3 +291,29 @@ def test_the_system_steps_in_the_base_frame_with_the_masked_obstacles():
     # The masked row was not used: with it the step would differ.
     with_masked = core.step(HOME, x_des_B, v_B, np.zeros(3), None, [masked_B, near_B])[1]
     assert np.abs(with_masked - qdot).max() > 1e-3
+
+
+def test_with_an_offset_the_first_update_comes_just_before_the_plants_step():
+    """The diagram's setting (offset = period - 1 us): nothing moves before the offset, and the
+    state after it is exactly the core's first step; the desired state a plant step at one period
+    reads is that new command, not the initial posture."""
+    from pydrake.systems.analysis import Simulator
+
+    from systems.human_arm_generator import HumanArmGenerator
+
+    period = GeneratorParams().time_step
+    system = HumanArmGenerator(offset=period - 1e-6)
+    core = system.core
+    target = core.hand_position(HOME) + [0.05, 0.0, 0.0]
+    context = system.CreateDefaultContext()
+    system.GetInputPort("arm_state").FixValue(context, np.concatenate([HOME, np.zeros(9)]))
+    system.GetInputPort("hand_reference").FixValue(context, target)
+    simulator = Simulator(system, context)
+    simulator.AdvanceTo(period - 2e-6)
+    desired = system.GetOutputPort("desired_state").Eval(context)
+    np.testing.assert_array_equal(desired[:9], HOME)  # still the initial command
+    simulator.AdvanceTo(period)
+    q_next = core.step(HOME, target, np.zeros(3), np.zeros(3), None, [])[0]
+    desired = system.GetOutputPort("desired_state").Eval(context)
+    np.testing.assert_allclose(desired[:9], q_next, atol=1e-12)
+    assert np.abs(q_next - HOME).max() > 1e-4

@@ -17,7 +17,7 @@ def test_default_scenario_loads_with_sixteen_cubes_and_sap(repo):
     scenario = load_scenario(repo / "scenarios/default.yaml")
     assert scenario.scene.cube_count == 16
     assert scenario.plant_config.discrete_contact_approximation == "sap"
-    assert scenario.plant_config.time_step == pytest.approx(0.005)
+    assert scenario.plant_config.time_step == pytest.approx(1.0 / 120.0)
     assert isinstance(scenario.supervisor.method, Hold)
 
 
