@@ -100,20 +100,9 @@ class BoxRegion:
             & (p[:, 2] < self.rim_z)
         )
 
-    def in_zone(self, points: np.ndarray, margin: float, height: float) -> np.ndarray:
-        """Whether each point (N, 3) lies in the box zone: over the inner footprint grown by
+    def in_zone(self, point, margin: float, height: float) -> bool:
+        """Whether ``point`` (3,) lies in the box zone: over the inner footprint grown by
         ``margin`` on every side, and at most ``height`` above the table top (z = 0)."""
-        p = np.atleast_2d(points)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        dx, dy = p[:, 0] - self.center[0], p[:, 1] - self.center[1]
-        return (
-            (np.abs(c * dx + s * dy) <= self.inner_size[0] / 2 + margin)
-            & (np.abs(c * dy - s * dx) <= self.inner_size[1] / 2 + margin)
-            & (p[:, 2] <= height)
-        )
-
-    def point_in_zone(self, point, margin: float, height: float) -> bool:
-        """:meth:`in_zone` of one point (3,), in plain float arithmetic (the same numbers)."""
         x, y, z = point
         c, s = math.cos(self.yaw), math.sin(self.yaw)
         dx, dy = x - self.center[0], y - self.center[1]

@@ -238,7 +238,7 @@ class SimulatedHumanCore:
 
     def in_box_zone(self, point) -> bool:
         b = self.behaviour
-        return bool(self.box.in_zone(point, b.box_zone_margin, b.box_zone_height)[0])
+        return self.box.in_zone(point, b.box_zone_margin, b.box_zone_height)
 
     def free_slot_point(self, cubes, held: int) -> np.ndarray:
         """Where the hand lets the cube go: ``drop_height`` above the first free slot on the

@@ -250,7 +250,7 @@ class TaskLogger(LeafSystem):
             if both and x[_CONFLICT_ON] < 0.5:
                 self._count_conflict(x, statuses[0])
             x[_CONFLICT_ON] = 1.0 if both else 0.0
-            together = self._box.point_in_zone(hand, *self._zone) and self._box.point_in_zone(
+            together = self._box.in_zone(hand, *self._zone) and self._box.in_zone(
                 chain[-1], *self._zone
             )
             if together and x[_BOX_ON] < 0.5:

@@ -29,14 +29,11 @@ def test_box_zone_is_the_grown_footprint_up_to_its_height():
             [0.0, 0.5, 0.31],  # above 30 cm
         ]
     )
-    assert list(BOX.in_zone(points, 0.08, 0.30)) == [True, True, False, True, False]
-    assert [BOX.point_in_zone(p, 0.08, 0.30) for p in points] == [True, True, False, True, False]
+    assert [BOX.in_zone(p, 0.08, 0.30) for p in points] == [True, True, False, True, False]
     turned = task.BoxRegion((0.0, 0.5), np.pi / 4, (0.26, 0.26), 0.008, 0.108)
     corner = [0.0, 0.5 + 0.13 * np.sqrt(2) + 0.05, 0.1]  # a corner's tip, grown by 0.08
-    assert turned.in_zone(np.array([corner]), 0.08, 0.3)[0]
-    assert turned.point_in_zone(corner, 0.08, 0.3)
-    assert not BOX.in_zone(np.array([corner]), 0.08, 0.3)[0]
-    assert not BOX.point_in_zone(corner, 0.08, 0.3)
+    assert turned.in_zone(corner, 0.08, 0.3)
+    assert not BOX.in_zone(corner, 0.08, 0.3)
 
 
 class LoggerRun:
