@@ -23,6 +23,21 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
+def frame_origin(frame) -> tuple[int, np.ndarray | None]:
+    """(body index, the frame's origin in its body, or None where that is the body's origin):
+    what :func:`origin_in_world` reads."""
+    p_B = frame.GetFixedPoseInBodyFrame().translation()
+    return int(frame.body().index()), (p_B.copy() if np.any(p_B != 0.0) else None)
+
+
+def origin_in_world(poses, origin) -> list[float]:
+    """The world position of a :func:`frame_origin` from the plant's ``body_poses`` list (the
+    body's own translation where the origin is the body's: the same numbers as ``multiply`` by
+    zero, without the product)."""
+    body, p_B = origin
+    return (poses[body].translation() if p_B is None else poses[body].multiply(p_B)).tolist()
+
+
 class FramePositions(LeafSystem):
     """World positions (and yaws) of ``frames``, computed from the plant's body poses."""
 

@@ -49,6 +49,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from systems.frame_positions import frame_origin, origin_in_world
 from systems.task_logger import nearest_point_on_polyline
 
 
@@ -159,11 +160,7 @@ class SpeedSeparationMonitor(LeafSystem):
         if not (period > 0 and measurement_period > 0):
             raise ValueError("SpeedSeparationMonitor: periods must be positive")
         self._params = params
-        # (body index, the frame's origin in the body, or None where it is the body's own)
-        self._robot = []
-        for f in robot_frames:
-            p_B = f.GetFixedPoseInBodyFrame().translation()
-            self._robot.append((int(f.body().index()), p_B.copy() if np.any(p_B != 0) else None))
+        self._robot = [frame_origin(f) for f in robot_frames]
         self._k = speed_frames
         self._stale = 1.5 * measurement_period
         self._hand = self.DeclareVectorInputPort("hand_position", 3)
@@ -222,11 +219,7 @@ class SpeedSeparationMonitor(LeafSystem):
                 x[_VEL] = hand_velocity(recent[:, 0], recent[:, 1:])
         if count:
             poses = self._poses.Eval(context)
-            # A frame that is its body's: the body's translation (multiply by zero, unconverted).
-            chain = [
-                (poses[body].translation() if p_B is None else poses[body].multiply(p_B)).tolist()
-                for body, p_B in self._robot
-            ]
+            chain = [origin_in_world(poses, origin) for origin in self._robot]
             separation, v_h = approach_speed(x[_HAND], x[_VEL], chain)
             x[_SEPARATION] = separation
             x[_PROTECTIVE] = protective_distance(v_h, self._params)

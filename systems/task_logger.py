@@ -56,6 +56,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import packing_task as task
+from systems.frame_positions import frame_origin, origin_in_world
 
 AGENTS = ("robot", "human")
 (
@@ -156,8 +157,8 @@ class TaskLogger(LeafSystem):
         self._rest_speed = rest_speed
         self._conflict_radius = conflict_radius
         self._capacity = capacity
-        self._hand = None if hand_frame is None else self._frame_data(hand_frame)
-        self._robot = [self._frame_data(f) for f in robot_frames]
+        self._hand = None if hand_frame is None else frame_origin(hand_frame)
+        self._robot = [frame_origin(f) for f in robot_frames]
         n = cube_count
         self._agent_size = _AGENT_HEADER + 4 * capacity
         self._cube_base = _HEADER + len(AGENTS) * self._agent_size
@@ -199,12 +200,6 @@ class TaskLogger(LeafSystem):
             xd,
         )
 
-    @staticmethod
-    def _frame_data(frame):
-        """(body index, the frame's origin in the body, or None where it is the body's)."""
-        p_B = frame.GetFixedPoseInBodyFrame().translation()
-        return int(frame.body().index()), (p_B.copy() if np.any(p_B != 0.0) else None)
-
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state).value()
 
@@ -213,13 +208,6 @@ class TaskLogger(LeafSystem):
         return bool(self._x(context)[_FINISHED] > 0.5)
 
     # ----------------------------------------------------------------------------- update
-    @staticmethod
-    def _point(poses, data) -> list[float]:
-        """The world position of a frame's origin (the body's own translation when the frame
-        is the body's: the same numbers as ``multiply`` by zero, without the conversion)."""
-        body, p_B = data
-        return (poses[body].translation() if p_B is None else poses[body].multiply(p_B)).tolist()
-
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
         t = context.get_time()
@@ -243,8 +231,8 @@ class TaskLogger(LeafSystem):
         self._same_cube_claims(x, t, statuses[0], context)
         if self._hand is not None and self._robot:
             poses = self._poses.Eval(context)
-            hand = self._point(poses, self._hand)
-            chain = [self._point(poses, d) for d in self._robot]
+            hand = origin_in_world(poses, self._hand)
+            chain = [origin_in_world(poses, d) for d in self._robot]
             x[_MIN_SEPARATION] = min(x[_MIN_SEPARATION], point_polyline_distance(hand, chain))
             both = self._near_one_cube(positions, hand, chain[-1])
             if both and x[_CONFLICT_ON] < 0.5:

@@ -11,7 +11,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 
 from systems.cube_poses import CubePoses, pose_rows
-from systems.frame_positions import FramePositions
+from systems.frame_positions import FramePositions, frame_origin, origin_in_world
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +47,15 @@ def test_frame_positions_are_the_origins_and_yaws_of_body_and_offset_frames(plan
     np.testing.assert_allclose(positions, [1, 2, 3, 0, 0.1, 0.5], atol=1e-15)
     headings = system.GetOutputPort("headings").Eval(context)
     np.testing.assert_allclose(headings, [np.pi / 6, np.pi], atol=1e-12)
+
+
+def test_frame_origins_in_world_of_a_body_frame_and_an_offset_frame(plant):
+    body_frame, tip = plant.GetBodyByName("a").body_frame(), plant.GetFrameByName("tip")
+    assert frame_origin(body_frame)[1] is None  # the body's own origin: no offset kept
+    np.testing.assert_array_equal(frame_origin(tip)[1], [0.1, 0.0, 0.0])
+    poses = _poses(plant)
+    assert origin_in_world(poses, frame_origin(body_frame)) == [1.0, 2.0, 3.0]
+    np.testing.assert_allclose(origin_in_world(poses, frame_origin(tip)), [0, 0.1, 0.5], atol=1e-15)
 
 
 def test_cube_poses_are_position_and_yaw_rows_in_body_order(plant):
