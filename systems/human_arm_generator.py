@@ -229,16 +229,24 @@ def _solve3(A, b):  # pragma: no cover (compiled)
 
 
 @numba.njit(cache=True, nogil=True)
+def _task_residual(J, x_dot, v):  # pragma: no cover (compiled)
+    """x_dot - J v (3,), each row's dot product summed in joint order."""
+    r = np.empty(3)
+    for i in range(3):
+        s = 0.0
+        for j in range(J.shape[1]):
+            s += J[i, j] * v[j]
+        r[i] = x_dot[i] - s
+    return r
+
+
+@numba.njit(cache=True, nogil=True)
 def _resolve(J, x_dot, d, inv_weights, damping2):  # pragma: no cover (compiled)
     """theta_dot = d + W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1 (x_dot - J d)."""
     n = J.shape[1]
     A = np.empty((3, 3))
-    r = np.empty(3)
+    r = _task_residual(J, x_dot, d)
     for i in range(3):
-        s = 0.0
-        for j in range(n):
-            s += J[i, j] * d[j]
-        r[i] = x_dot[i] - s
         for k in range(3):
             s = 0.0
             for j in range(n):
@@ -331,12 +339,7 @@ def _step_kernel(  # pragma: no cover (compiled)
         # Held joints sit at their bound; the rest of the task velocity goes to the others.
         for _ in range(n):
             q_held = np.where(held, bounded, 0.0)
-            rest = np.empty(3)
-            for i in range(3):
-                s = 0.0
-                for j in range(n):
-                    s += J[i, j] * q_held[j]
-                rest[i] = x_dot[i] - s
+            rest = _task_residual(J, x_dot, q_held)
             qdot = q_held + _resolve(
                 J, rest, np.where(held, 0.0, d), np.where(held, 0.0, inv_weights), damping2
             )
