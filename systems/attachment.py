@@ -13,7 +13,8 @@ hand, arm) touch cubes, the table or the box: agents are position-controlled and
 them, so a hand or gripper among cubes never knocks its neighbours away. Cubes collide with the
 table, the box and each other, held or not.
 
-The numerical core is :func:`attachment_wrench`, a plain function.
+The numerical core is :func:`spring_wrench`, a plain function (:func:`attachment_wrench` is its
+form for a holder pose and a latched relative pose).
 
 .. pydrake_system::
     name: SpatialForceAttachment
