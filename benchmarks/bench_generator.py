@@ -1,8 +1,8 @@
 """Prints the generator's cost: median ms per 90-point reach, and 10,000 reaches on 2 workers.
 
 Usage: python benchmarks/bench_generator.py [--reaches 200] [--n 10000] [--workers 2]
-Figures only; nothing here asserts on time (the machines are shared and noisy). Targets from
-DESIGN.md: <= 15 ms per reach (the paper: 150 ms; the authors' pybullet code: 181 ms here) and
+Figures only; nothing here asserts on time (the machines are shared and noisy). Targets:
+<= 15 ms per reach (the paper: 150 ms; the authors' pybullet code: 181 ms here) and
 10,000 reaches in <= 5 minutes on 2 workers.
 """
 
@@ -14,12 +14,12 @@ from pathlib import Path
 
 import numpy as np
 
-from diagrams import human_model
 from diagrams.dataset import generate_dataset
+from diagrams.layout import reach_grid
 from diagrams.reach_generation import make_reach_generation_diagram, simulate_reach
 from diagrams.scenario import load_scenario
+from models import human_model
 from systems.human_arm_generator import HumanArmCore
-from systems.reach_grid import reach_grid
 
 REPO = Path(__file__).resolve().parents[1]
 

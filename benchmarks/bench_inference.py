@@ -27,6 +27,7 @@ import time
 import numpy as np
 import torch
 
+from diagrams.layout import rectangular_grid
 from diagrams.scenario import load_scenario
 from systems.abc_intent_estimator import (
     GridAbc,
@@ -35,7 +36,6 @@ from systems.abc_intent_estimator import (
     SurrogateGenerator,
     abc_reject,
 )
-from systems.reach_grid import rectangular_grid
 from systems.reach_surrogate import load_surrogate
 
 

@@ -180,8 +180,8 @@ def _count_keys(html: str) -> int:
 
 
 def main() -> None:
+    from diagrams.layout import reach_grid
     from diagrams.scenario import load_scenario
-    from systems.reach_grid import reach_grid
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(REPO / "scenarios/default.yaml"))

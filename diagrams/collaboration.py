@@ -36,9 +36,10 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams import human_model, human_side, scene_models, ur5e_model
+from diagrams import human_side
 from diagrams.layout import cube_layout, human_base_pose, robot_base_pose
 from diagrams.scenario import Intent, Scenario, Scripted, SoloHuman, SoloRobot, TurnTaking
+from models import human_model, scene_models, ur5e_model
 from systems import packing_task
 from systems.attachment import SpatialForceAttachment, apply_collision_policy
 from systems.cube_poses import CubePoses

@@ -7,11 +7,11 @@ Each reach is one run of the plain core (:class:`systems.human_arm_generator.Hum
 * start: the home hand position plus a uniform offset within :data:`START_HALF_WIDTHS`
   (where the simulated person's retreats end), the arm put there by Drake IK;
 * reference: the generator's default, :data:`REFERENCE` = ``"human_like"`` (a minimum jerk
-  time-warped so the speed peaks at 39 % of the duration, with a 6 cm lift; facts.md, "Human
-  motion"; see :mod:`systems.human_arm_generator`); its kind and parameters are recorded in
+  time-warped so the speed peaks at 39 % of the duration, with a 6 cm lift: reach-to-grasp speed peaks at about 35-45 % of the
+  movement, Jeannerod 1984; see :mod:`systems.human_arm_generator`); its kind and parameters are recorded in
   the file (``reference``, JSON) and in the chunks' fingerprint;
 * nuisance: the reference's duration, uniform in :data:`DURATION_RANGE` (the simulated
-  person's reaches take 0.6-1.1 s, facts.md; the range covers them with a margin); the gains
+  person's reaches take 0.6-1.1 s; the range covers them with a margin); the gains
   are the paper's and are not varied;
 * obstacle-free: a documented assumption of the estimator built on these data.
 
@@ -32,8 +32,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from diagrams import human_model
+from diagrams.layout import reach_grid
 from diagrams.parallel import imap_unordered
+from models import human_model
 from systems.human_arm_generator import (
     DEFAULT_REFERENCE,
     N_SAMPLES,
@@ -178,8 +179,6 @@ class DatasetSummary:
 
 def dataset_spec(scenario, n: int, seed: int = 0, chunk_size: int = CHUNK_SIZE) -> DatasetSpec:
     """The spec for ``n`` reaches over the scenario's reach grid."""
-    from systems.reach_grid import reach_grid
-
     grid = reach_grid(scenario)
     return DatasetSpec(
         n=int(n),
@@ -213,8 +212,6 @@ def generate_dataset(
     cluster at ``address`` or a local instance; :mod:`diagrams.parallel`): the same data
     either way. Each finished chunk is saved here, as it arrives.
     """
-    from systems.reach_grid import reach_grid
-
     if n < 1 or chunk_size < 1:
         raise ValueError(f"n and chunk_size must be at least 1, got {n} and {chunk_size}")
     t0 = time.perf_counter()

@@ -22,7 +22,8 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.primitives import MatrixGain, Multiplexer
 
-from diagrams import human_model, layout, scene_models
+from diagrams import layout
+from models import human_model, scene_models
 from systems import packing_task
 from systems.frame_positions import FramePositions
 from systems.human_arm_generator import GeneratorParams, HumanArmCore, HumanArmGenerator
@@ -261,7 +262,7 @@ def add_segmenter(builder, scenario, hand_position) -> PhaseSegmenter:
 def add_safety(builder, handles, scenario, controller, hand_position):
     """Speed and separation monitoring on the mocap stream ``hand_position``: its speed scale
     drives the robot's controller (the same rule in every method with a robot)."""
-    from diagrams import ur5e_model
+    from models import ur5e_model
     from systems.safety_monitor import SeparationParameters, SpeedSeparationMonitor
 
     plant = handles.plant

@@ -48,7 +48,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from diagrams import human_model
+from models import human_model
 
 REST = 1.0  # s of rest at home before the onset
 FRACTIONS = tuple(sorted({round(0.1 * k, 2) for k in range(1, 11)} | {0.75}))

@@ -1,20 +1,25 @@
-"""Cube layouts on the table: seeded random placement, explicit-pose checks, reachability.
+"""Cube layouts on the table: seeded random placement, explicit-pose checks, reachability, and
+the scenario's reach grid (:func:`reach_grid`: the cells of :class:`systems.reach_grid.ReachGrid`
+that the person reaches and that lie on the table).
 
 A cube is a square footprint (centre x, y and yaw) of edge ``cube_size``. Two cubes are "5 cm
 apart" when the edge-to-edge distance of their footprints is at least ``min_edge_gap``
-(``facts.md``); the distance is exact for any pair of yaws. Cube centres lie in the scenario's
+(the task's spacing rule); the distance is exact for any pair of yaws. Cube centres lie in the scenario's
 ``cube_region``, a convex polygon that both arms reach (checked by inverse kinematics at its
 vertices here and, sampled, by the tests).
 """
 
 from __future__ import annotations
 
+import dataclasses as dc
 import functools
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from diagrams import human_model, ur5e_model
+from models import human_model, ur5e_model
+from models.scene_models import BOX_WALL
+from systems.reach_grid import DEFAULT_SPACING, ReachGrid, reachable_mask
 
 PRE_GRASP_HEIGHT = 0.10  # pre-grasp TCP height above the cube centre, m
 BOX_RELEASE_HEIGHT = 0.06  # release point above the box rim, m
@@ -93,8 +98,6 @@ def polygon_gap(pa: np.ndarray, pb: np.ndarray) -> float:
 
 def box_footprint(scene) -> np.ndarray:
     """(4, 2) outer footprint of the box (inner size plus walls)."""
-    from diagrams.scene_models import BOX_WALL
-
     ix, iy, _ = scene.box_inner_size
     c, s = np.cos(scene.box_yaw), np.sin(scene.box_yaw)
     hx, hy = ix / 2 + BOX_WALL, iy / 2 + BOX_WALL
@@ -164,8 +167,6 @@ def cube_layout(scenario) -> np.ndarray:
 
     A seeded layout spawns only inside the person's reach grid (``systems/reach_grid.py``).
     """
-    from systems.reach_grid import reach_grid
-
     scene = scenario.scene
     if scene.cubes:
         return np.asarray(scene.cubes, dtype=float)
@@ -282,3 +283,60 @@ def check_reachability(scenario, source: str) -> None:
         errors.append(f"scene.box_xy: the box opening {problem}")
     if errors:
         raise ScenarioError(f"{source}: " + f"\n{source}: ".join(errors))
+
+
+# ------------------------------------------------------------------------ reach grid
+
+
+def grasp_height_in_base(scenario) -> float:
+    """Height of a cube centre above the floor the person stands on, m (base-frame z)."""
+    return float(scenario.scene.table_height + scenario.scene.cube_size / 2)
+
+
+def _on_table(scenario, X_W_base: RigidTransform, points_base: np.ndarray) -> np.ndarray:
+    """Whether each base-frame point's world (x, y) lies on the table top, half a cube in."""
+    scene = scenario.scene
+    half = np.asarray(scene.table_size, dtype=float) / 2 - scene.cube_size / 2
+    p = points_base @ X_W_base.rotation().matrix().T + X_W_base.translation()
+    return np.all(np.abs(p[:, :2]) <= half + 1e-9, axis=1)
+
+
+def reach_grid(scenario, spacing: float = DEFAULT_SPACING) -> ReachGrid:
+    """The scenario's reach grid: cells the left hand reaches (IK) that lie on the table."""
+    height = float(scenario.human.height)
+    z = grasp_height_in_base(scenario)
+    origin, reach = reachable_mask(height, z, spacing)
+    X = human_base_pose(scenario)
+    ij = np.argwhere(np.ones(reach.shape, dtype=bool))
+    pts = np.concatenate([(origin + ij) * spacing, np.full((len(ij), 1), z)], axis=1)
+    mask = reach & _on_table(scenario, X, pts).reshape(reach.shape)
+    return ReachGrid(
+        spacing=float(spacing), z=z, origin=origin, mask=mask, X_W_base=X, height=height
+    )
+
+
+def rectangular_grid(
+    scenario, shape: tuple[int, int] = (65, 140), spacing: float = DEFAULT_SPACING
+) -> ReachGrid:
+    """Every cell of a ``shape`` rectangle (benchmarks; default: the paper's 9,100 cells).
+
+    Centred on the scenario's reach grid's bounding box, in the same base frame and height;
+    cells need not be reachable.
+    """
+    base = reach_grid(scenario)
+    idx = base.indices
+    centre = (base.origin + (idx.min(axis=0) + idx.max(axis=0)) / 2) * base.spacing
+    origin = np.rint(centre / spacing - (np.array(shape) - 1) / 2).astype(int)
+    return dc.replace(base, spacing=float(spacing), origin=origin, mask=np.ones(shape, dtype=bool))
+
+
+def grid_with_cells(scenario, cells: int) -> ReachGrid:
+    """A benchmark grid of about ``cells`` cells over the same reachable region.
+
+    ``9_100`` gives the paper's rectangle (:func:`rectangular_grid`); any other count resamples
+    the 1 cm reach grid at the spacing that yields it (e.g. ``100_000``: about 2.2 mm).
+    """
+    if cells == 9_100:
+        return rectangular_grid(scenario)
+    grid = reach_grid(scenario)
+    return grid.resampled(grid.spacing * float(np.sqrt(len(grid) / cells)))

@@ -15,7 +15,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from diagrams import human_model
+from models import human_model
 from systems.hand_reference import HandReference
 from systems.human_arm_generator import (
     DEFAULT_REFERENCE,

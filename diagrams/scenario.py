@@ -23,8 +23,8 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.analysis import SimulatorConfig
 
-from diagrams import human_model, ur5e_model
-from diagrams.scene_models import DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
+from models import human_model, ur5e_model
+from models.scene_models import DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
 

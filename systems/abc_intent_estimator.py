@@ -635,7 +635,7 @@ def grid_abc_for(scenario) -> GridAbc:
     Raises :class:`SurrogateCoverageError` for a person or grid the surrogate's card does not
     cover (checked before the grid is computed) and ``ValueError`` for bad settings.
     """
-    from systems.reach_grid import reach_grid
+    from diagrams.layout import reach_grid  # moves to diagrams/adapters.py
 
     cfg = scenario.estimator
     surrogate = load_surrogate(cfg.surrogate or None)

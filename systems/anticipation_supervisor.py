@@ -92,7 +92,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from diagrams.scene_models import DEFAULT_CUBE_SIZE
+from models.scene_models import DEFAULT_CUBE_SIZE
 from systems import packing_task as task
 
 TURN_TAKING, INTENT = "turn_taking", "intent"

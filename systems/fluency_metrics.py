@@ -1,6 +1,6 @@
 """Fluency metrics of one run, from the task logger's phase record (``TaskLog.phases``).
 
-The paper's figures, in seconds (``facts.md``, "Our definitions"), and Hoffman's (2019, IEEE
+The paper's figures, in seconds (Felip et al., "Our definitions"), and Hoffman's (2019, IEEE
 THMS 49(3)), as fractions of the total time ``T``. Everything is computed inside T's window
 ``[first_motion, finish_time]``; what lies outside it (the idle before anyone moved) is ignored.
 

@@ -66,7 +66,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from diagrams import human_model
+from models import human_model
 
 SAMPLE_RATE = 30.0  # Hz: the observations' rate
 HORIZON = 3.0  # s

@@ -6,20 +6,21 @@ Cells are squares of ``spacing`` (1 cm by default) at the grasp height (a cube c
 cell centre at every integer multiple of the spacing. A cell belongs to the grid when
 
 * the person's left hand reaches its centre: Drake's ``InverseKinematics`` with the model's
-  joint limits (:func:`diagrams.human_model.human_hand_ik`, position only, within
+  joint limits (:func:`models.human_model.human_hand_ik`, position only, within
   :data:`IK_TOLERANCE`), found independently of the generator; and
 * its centre lies on the table top, inset by half a cube (a cube centred there rests wholly on
-  the table), for the scenario's placement of the person (:func:`diagrams.layout.human_base_pose`).
+  the table), for the scenario's placement of the person (the caller's ``mask``: the scenario's
+  grid is built by ``diagrams.layout.reach_grid``).
 
 The IK part depends only on the person's height and the grasp height, so it is computed once per
 pair and cached on disk (:func:`reachable_mask`): IK on a coarse lattice (every
 :data:`COARSE_FACTOR`-th node), cells whose coarse square has all four corners alike take their
-value, and every cell in a mixed square is solved by IK itself. The cache lives in
-``data/cache/`` of the repository (git-ignored) or ``$HRC_CACHE_DIR``.
+value, and every cell in a mixed square is solved by IK itself. The cache lives in the user
+cache directory (:func:`systems.cache.cache_dir`).
 
 Benchmark grids of other spacings and sizes: :meth:`ReachGrid.resampled` (same region, another
-spacing, e.g. about 100,000 cells), :func:`rectangular_grid` (every cell of a rectangle, e.g.
-the paper's 65 x 140 = 9,100 cells at 1 cm) and :func:`grid_with_cells` (either, by count).
+spacing, e.g. about 100,000 cells); ``diagrams.layout`` builds the scenario's grids, among them
+the paper's 65 x 140 = 9,100-cell rectangle.
 """
 
 from __future__ import annotations
@@ -33,27 +34,17 @@ import pathlib
 import numpy as np
 from pydrake.math import RigidTransform
 
-REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
+from models import human_model
+from systems.cache import cache_dir
+
 DEFAULT_SPACING = 0.01  # m
-IK_TOLERANCE = 0.005  # m: as the scenario's reachability checks (diagrams/layout.py)
+IK_TOLERANCE = 0.005  # m: as the scenario's reachability checks
 COARSE_FACTOR = 4  # coarse IK lattice step, in cells
 _MASK_VERSION = 1  # bump when the mask's definition changes (invalidates the cache)
 
 
-def cache_dir() -> pathlib.Path:
-    """Where computed masks are kept: ``$HRC_CACHE_DIR`` or ``<repo>/data/cache``."""
-    return pathlib.Path(os.environ.get("HRC_CACHE_DIR", REPO_ROOT / "data" / "cache"))
-
-
-def grasp_height_in_base(scenario) -> float:
-    """Height of a cube centre above the floor the person stands on, m (base-frame z)."""
-    return float(scenario.scene.table_height + scenario.scene.cube_size / 2)
-
-
 def _search_box(height: float) -> tuple[np.ndarray, np.ndarray]:
     """Base-frame (x, y) bounds that hold everything the hand reaches at table height."""
-    from diagrams import human_model
-
     seg = human_model.segment_lengths(height)
     reach = seg["upper_arm"] + seg["forearm"] + seg["hand"] / 2 + 0.2 * height  # + trunk lean
     y_shoulder = seg["shoulder_width"] / 2
@@ -62,8 +53,6 @@ def _search_box(height: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _ik_reaches(points: np.ndarray, height: float) -> np.ndarray:
     """Whether the hand reaches each base-frame point (N, 3), by Drake IK."""
-    from diagrams import human_model
-
     X = RigidTransform()
     return np.array(
         [human_model.human_hand_ik(p, X, height, tolerance=IK_TOLERANCE)[0] for p in points],
@@ -210,54 +199,3 @@ class ReachGrid:
         coarse = np.minimum(coarse, np.array(self.mask.shape) - 1)
         mask = self.mask[coarse[:, 0], coarse[:, 1]].reshape(n)
         return dc.replace(self, spacing=float(spacing), origin=origin, mask=mask)
-
-
-def _on_table(scenario, X_W_base: RigidTransform, points_base: np.ndarray) -> np.ndarray:
-    """Whether each base-frame point's world (x, y) lies on the table top, half a cube in."""
-    scene = scenario.scene
-    half = np.asarray(scene.table_size, dtype=float) / 2 - scene.cube_size / 2
-    p = points_base @ X_W_base.rotation().matrix().T + X_W_base.translation()
-    return np.all(np.abs(p[:, :2]) <= half + 1e-9, axis=1)
-
-
-def reach_grid(scenario, spacing: float = DEFAULT_SPACING) -> ReachGrid:
-    """The scenario's reach grid: cells the left hand reaches (IK) that lie on the table."""
-    from diagrams.layout import human_base_pose
-
-    height = float(scenario.human.height)
-    z = grasp_height_in_base(scenario)
-    origin, reach = reachable_mask(height, z, spacing)
-    X = human_base_pose(scenario)
-    ij = np.argwhere(np.ones(reach.shape, dtype=bool))
-    pts = np.concatenate([(origin + ij) * spacing, np.full((len(ij), 1), z)], axis=1)
-    mask = reach & _on_table(scenario, X, pts).reshape(reach.shape)
-    return ReachGrid(
-        spacing=float(spacing), z=z, origin=origin, mask=mask, X_W_base=X, height=height
-    )
-
-
-def rectangular_grid(
-    scenario, shape: tuple[int, int] = (65, 140), spacing: float = DEFAULT_SPACING
-) -> ReachGrid:
-    """Every cell of a ``shape`` rectangle (benchmarks; default: the paper's 9,100 cells).
-
-    Centred on the scenario's reach grid's bounding box, in the same base frame and height;
-    cells need not be reachable.
-    """
-    base = reach_grid(scenario)
-    idx = base.indices
-    centre = (base.origin + (idx.min(axis=0) + idx.max(axis=0)) / 2) * base.spacing
-    origin = np.rint(centre / spacing - (np.array(shape) - 1) / 2).astype(int)
-    return dc.replace(base, spacing=float(spacing), origin=origin, mask=np.ones(shape, dtype=bool))
-
-
-def grid_with_cells(scenario, cells: int) -> ReachGrid:
-    """A benchmark grid of about ``cells`` cells over the same reachable region.
-
-    ``9_100`` gives the paper's rectangle (:func:`rectangular_grid`); any other count resamples
-    the 1 cm reach grid at the spacing that yields it (e.g. ``100_000``: about 2.2 mm).
-    """
-    if cells == 9_100:
-        return rectangular_grid(scenario)
-    grid = reach_grid(scenario)
-    return grid.resampled(grid.spacing * float(np.sqrt(len(grid) / cells)))

@@ -17,7 +17,7 @@ first non-idle phase start) to ``finish_time``. A run that never finishes is a t
 Safety figures, sampled every period: ``min_separation``, the smallest distance from the human's
 hand point to the robot's link-axis polyline (the origins of its links from the shoulder out,
 then the gripper's tcp), m, or None without a human; ``conflicts``, same-cube conflicts
-(``facts.md``), at most one per robot cycle (a cycle is named by its reach's start): the robot
+(as the paper counts them), at most one per robot cycle (a cycle is named by its reach's start): the robot
 claims or approaches (its status phase is reach or grasp, its status cube is c) a cube c the
 human committed to (``human_committed`` is c, and became c at a logger tick before the robot's
 reach began), or both the hand and the tcp come within ``conflict_radius`` of one cube (counted

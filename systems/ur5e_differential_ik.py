@@ -82,7 +82,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from diagrams import ur5e_model
+from models import ur5e_model
 from systems import packing_task as task
 
 # Controller modes (finer than the task phases).

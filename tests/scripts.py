@@ -7,7 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from diagrams import human_model, layout
+from diagrams import layout
+from models import human_model
 
 
 def human_carry_waypoints(scenario, cube_index: int = 0) -> list[list[float]]:

@@ -12,7 +12,7 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from diagrams.layout import robot_base_pose
 from diagrams.scenario import load_scenario
-from diagrams.scene_models import BOX_WALL
+from models.scene_models import BOX_WALL
 from systems import packing_task as task
 from systems.anticipation_supervisor import (
     AnticipationSupervisor,

@@ -8,9 +8,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
 
-from diagrams import human_model, layout
+from diagrams import layout
 from diagrams.collaboration import MakeCollaborationDiagram
 from diagrams.scenario import Scripted, load_scenario
+from models import human_model
 from systems.attachment import GRAVITY, attachment_wrench
 from tests.scripts import human_carry_waypoints
 

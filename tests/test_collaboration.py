@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from diagrams import human_model
 from diagrams.collaboration import MakeCollaborationDiagram, cube_poses
 from diagrams.scenario import load_scenario
+from models import human_model
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from diagrams import dataset
+from diagrams.layout import reach_grid
 from diagrams.scenario import load_scenario
-from systems.reach_grid import reach_grid
 
 REPO = Path(__file__).resolve().parents[1]
 

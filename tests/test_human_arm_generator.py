@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from diagrams import human_model
+from diagrams import layout
 from diagrams.scenario import load_scenario
-from systems import reach_grid as rg
+from models import human_model
 from systems.human_arm_generator import (
     N_SAMPLES,
     GeneratorParams,
@@ -28,7 +28,7 @@ def core():
 
 @pytest.fixture(scope="module")
 def grid():
-    return rg.reach_grid(load_scenario(REPO / "scenarios/default.yaml"))
+    return layout.reach_grid(load_scenario(REPO / "scenarios/default.yaml"))
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of the parametric human model (diagrams/human_model.py)."""
+"""Tests of the parametric human model (models/human_model.py)."""
 
 from __future__ import annotations
 
@@ -18,9 +18,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from diagrams import human_model as hm
+from models import human_model as hm
 
-REPO = hm.REPO_ROOT
 TABLE_TOP = 0.90
 HEIGHT_FRACTIONS = {
     "upper_arm": 0.186,
@@ -49,7 +48,7 @@ def _package_plant(time_step: float = 0.0):
     """The committed URDF, loaded the way the scene loads it (package URL)."""
     plant = MultibodyPlant(time_step)
     parser = Parser(plant)
-    parser.package_map().AddPackageXml(str(REPO / "models" / "urdf" / "package.xml"))
+    parser.package_map().AddPackageXml(str(hm.PACKAGE_XML))
     (instance,) = parser.AddModels(url="package://hrc_models/human.urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("human_base", instance))
     plant.Finalize()
@@ -85,7 +84,7 @@ def _measured_lengths(height: float, q=None) -> dict[str, float]:
 
 
 def test_committed_urdf_matches_generator():
-    committed = (REPO / "models" / "urdf" / "human.urdf").read_text()
+    committed = hm.URDF_PATH.read_text()
     assert committed == hm.human_urdf(1.69)
     assert hm.human_urdf() == hm.human_urdf(hm.DEFAULT_HEIGHT)
     assert hm.DEFAULT_HEIGHT == 1.69

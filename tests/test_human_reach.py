@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from diagrams import human_model
+from models import human_model
 from systems.human_arm_generator import N_SAMPLES, HumanArmCore
 from systems.human_reach import HumanReachParams, draw_reach
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from diagrams.layout import reach_grid
 from diagrams.scenario import load_scenario
 from systems import intent_overlay as io
-from systems.reach_grid import reach_grid
 
 REPO = Path(__file__).resolve().parents[1]
 

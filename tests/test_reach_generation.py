@@ -5,8 +5,8 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from diagrams import human_model
 from diagrams.reach_generation import generate_reach, make_reach_generation_diagram, simulate_reach
+from models import human_model
 from systems.human_arm_generator import HumanArmCore, HumanArmGenerator
 
 HOME = np.asarray(human_model.HOME_POSTURE)

@@ -6,8 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from diagrams import human_model, layout
+from diagrams import layout
 from diagrams.scenario import load_scenario
+from models import human_model
 from systems import reach_grid as rg
 
 REPO = Path(__file__).resolve().parents[1]
@@ -20,7 +21,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def grid(scenario):
-    return rg.reach_grid(scenario)
+    return layout.reach_grid(scenario)
 
 
 def test_default_grid_has_thousands_of_1cm_cells_at_the_cube_centre_height(scenario, grid):
@@ -82,7 +83,7 @@ def test_grid_is_in_the_base_frame_and_follows_the_persons_placement(scenario, g
         ["human.base_xy=[-0.62, 0.05]", "human.base_yaw=0.1"],
         validate=False,  # the moved person no longer reaches the whole cube region
     )
-    other = rg.reach_grid(moved)
+    other = layout.reach_grid(moved)
     # Same base-frame lattice and reach; only the table clip and the world mapping differ.
     common = np.intersect1d(
         np.ravel_multi_index(grid.indices.T, grid.mask.shape),
@@ -96,17 +97,17 @@ def test_grid_is_in_the_base_frame_and_follows_the_persons_placement(scenario, g
 
 
 def test_benchmark_grids_have_the_papers_9100_and_about_100000_cells(scenario, grid):
-    paper = rg.rectangular_grid(scenario)
+    paper = layout.rectangular_grid(scenario)
     assert len(paper) == 9_100 and paper.mask.shape == (65, 140)
-    dense = rg.grid_with_cells(scenario, 100_000)
+    dense = layout.grid_with_cells(scenario, 100_000)
     assert 90_000 <= len(dense) <= 110_000
-    assert len(rg.grid_with_cells(scenario, 9_100)) == 9_100
+    assert len(layout.grid_with_cells(scenario, 9_100)) == 9_100
     # The dense grid covers the same region: its cells fall in cells of the 1 cm grid.
     assert grid.contains(dense.cells_world[::97, :2]).all()
 
 
 def test_mask_is_cached_on_disk_by_height(scenario, grid):
-    z = rg.grasp_height_in_base(scenario)
+    z = layout.grasp_height_in_base(scenario)
     path = rg._cache_path(scenario.human.height, z, rg.DEFAULT_SPACING)
     assert path.exists()
     with np.load(path) as data:

@@ -5,8 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from diagrams import human_model, layout, ur5e_model
+from diagrams import layout
 from diagrams.scenario import load_scenario
+from models import human_model, ur5e_model
 
 REPO = Path(__file__).resolve().parents[1]
 

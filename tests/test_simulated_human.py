@@ -6,9 +6,10 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams import human_side, scene_models
+from diagrams import human_side
 from diagrams.collaboration import MakeCollaborationDiagram
 from diagrams.scenario import load_scenario
+from models import scene_models
 from systems import packing_task as task
 from systems.phase_segmenter import transition_errors
 from systems.simulated_human import (

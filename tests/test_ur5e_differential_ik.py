@@ -9,7 +9,7 @@ import pytest
 
 from diagrams.layout import robot_base_pose
 from diagrams.scenario import load_scenario
-from diagrams.scene_models import BOX_WALL
+from models.scene_models import BOX_WALL
 from systems import packing_task as task
 from systems.ur5e_differential_ik import (
     ArmKinematics,

@@ -15,7 +15,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from diagrams import ur5e_model as m
+from models import ur5e_model as m
 
 CUBE_LO = np.array([-0.40, -0.15, 0.0])
 CUBE_HI = np.array([0.05, 0.50, 0.05])

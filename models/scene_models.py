@@ -5,19 +5,19 @@ under ``models/urdf/`` are these functions' output for the default dimensions (a
 equal), and :func:`add_model` loads a model by its ``package://hrc_models/...`` URL whenever the
 requested text equals the shipped file, so default scenes never parse generated strings.
 
-Run ``python -m diagrams.scene_models`` to rewrite the default files.
+Run ``python -m models.scene_models`` to rewrite the default files.
 """
 
 from __future__ import annotations
 
 import colorsys
-from pathlib import Path
 
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.tree import ModelInstanceIndex
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-MODELS_DIR = REPO_ROOT / "models" / "urdf"
+from models import URDF_DIR
+
+MODELS_DIR = URDF_DIR
 PACKAGE_NAME = "hrc_models"
 
 DEFAULT_TABLE_SIZE = (0.9, 1.2)  # x (human to robot) and y extent of the table top, m
