@@ -7,13 +7,12 @@ status 2 and a one-line reason per problem on stderr, never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
 from diagrams.layout import LayoutError
-from diagrams.scenario import ScenarioError, load_scenario
+from diagrams.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
 
 
 def _simulate(args) -> int:
@@ -43,25 +42,22 @@ def _simulate(args) -> int:
 
     result = simulate(scenario, duration, meshcat=meshcat, html=args.html, progress=progress)
     bar.close()
-    summary = result.summary()
-    summary["scenario"] = str(args.scenario)
+    summary = result.run_summary()
+    summary.scenario = str(args.scenario)
     print(
-        f"{summary['method']}: simulated {result.sim_time:.2f} s in {result.wall_time:.2f} s "
+        f"{summary.method}: simulated {result.sim_time:.2f} s in {result.wall_time:.2f} s "
         f"(real-time factor {result.real_time_factor:.2f})"
     )
-    if summary["method"] == "hold":
+    if summary.method == "hold":
         print("no task under !Hold: both agents hold home (a scene check)")
     elif result.success:
-        print(f"task done: {summary['cubes_in_box']} cubes in the box, T = {summary['T']:.2f} s")
+        print(f"task done: {summary.cubes_in_box} cubes in the box, T = {summary.T:.2f} s")
     else:
-        print(summary["failure"])
+        print(summary.failure)
     if args.html:
         print(f"replay: {args.html}")
     if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"summary: {out / 'summary.json'}")
+        print(f"summary: {summary.write(Path(args.out) / 'summary.json')}")
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat is still serving; press Enter to quit. ")
     elif args.meshcat:
@@ -114,7 +110,7 @@ def _experiment(args) -> int:
     from tqdm import tqdm
 
     from diagrams import experiment as ex
-    from diagrams.scenario import SCENARIOS_DIR
+    from diagrams.table import succeeded
 
     if args.runs < 1 or args.workers < 1:
         raise ScenarioError("--runs and --workers must be at least 1")
@@ -142,18 +138,17 @@ def _experiment(args) -> int:
         raise ScenarioError(f"--out {args.out}: {e}") from None
     finally:
         bar.close()
-    tables = ex.write_table(result.summaries, args.out, result.wall_time)
-    figures = ex.plot_phase_diagram(result.summaries, Path(args.out) / "phase_diagram")
+    paths = ex.write_outputs(result)
     print(
         f"runs: {result.resumed} resumed, {result.computed} computed ({args.backend}) in "
         f"{result.wall_time:.1f} s; {result.failed} failed"
     )
     for method, runs in result.summaries.items():
-        ok = sum(ex.succeeded(s) for s in runs)
-        times = [s["T"] for s in runs if ex.succeeded(s) and s.get("T") is not None]
+        ok = sum(succeeded(s) for s in runs)
+        times = [s["T"] for s in runs if succeeded(s) and s.get("T") is not None]
         mean = f", T = {sum(times) / len(times):.2f} s mean" if times else ""
         print(f"{method}: {ok} of {len(runs)} runs with every cube in the box{mean}")
-    print("wrote " + ", ".join(str(p) for p in tables + figures))
+    print("wrote " + ", ".join(str(p) for p in paths))
     return 0
 
 

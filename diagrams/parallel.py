@@ -1,7 +1,10 @@
 """Runs independent jobs in parallel: a local process pool or Ray tasks, with the same results.
 
 ``hrc experiment`` and ``hrc dataset`` hand a picklable top-level function and a list of
-jobs to :func:`imap_unordered`, which yields ``fn(job)`` as each finishes. Every worker (a
+jobs to :func:`imap_unordered`, which yields ``fn(job)`` as each finishes. A job may hold a
+:class:`~diagrams.scenario.Scenario`: Drake's ``MultibodyPlantConfig`` and ``SimulatorConfig``
+in it are pickled by their fields (registered with :mod:`copyreg` here, which both pickle and
+Ray's cloudpickle follow). Every worker (a
 spawned process, or a Ray task's worker) runs with torch and the BLAS libraries on one
 thread (:data:`THREAD_ENV` set before numpy or torch load, then ``torch.set_num_threads(1)``),
 so a job's floating-point sums do not depend on the machine or the pool: the same seeds give
@@ -13,10 +16,14 @@ version; a local Ray instance is given this checkout's path).
 from __future__ import annotations
 
 import contextlib
+import copyreg
 import multiprocessing
 import os
 import pathlib
 from collections.abc import Callable, Iterable, Iterator
+
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
 
 # Environment that pins the BLAS/OpenMP libraries (and torch's intra-op pool) to one thread.
 THREAD_ENV = {
@@ -28,6 +35,20 @@ THREAD_ENV = {
 }
 BACKENDS = ("process", "ray")
 _REPO = pathlib.Path(__file__).resolve().parents[1]
+
+
+def _config_from_fields(cls, fields: dict):
+    return cls(**fields)
+
+
+def _reduce_config(config):
+    """Pickles a Drake config struct (its ``__fields__`` are plain values) by its fields."""
+    fields = {f.name: getattr(config, f.name) for f in type(config).__fields__}
+    return _config_from_fields, (type(config), fields)
+
+
+for _config in (MultibodyPlantConfig, SimulatorConfig):
+    copyreg.pickle(_config, _reduce_config)
 
 
 def init_worker() -> None:

@@ -94,6 +94,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from diagrams.scene_models import DEFAULT_CUBE_SIZE
 from systems import packing_task as task
+from systems.rates import CONTROL_PERIOD
 
 TURN_TAKING, INTENT = "turn_taking", "intent"
 METHODS = (TURN_TAKING, INTENT)
@@ -135,26 +136,6 @@ class SupervisorParams:
             raise ValueError("conflict_distance and hand_clearance must be non-negative")
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts must be at least 1, got {self.max_attempts}")
-
-    @classmethod
-    def from_scenario(cls, method, cube_size: float = DEFAULT_CUBE_SIZE) -> SupervisorParams:
-        """From a scenario's ``supervisor.method`` (``TurnTaking`` or ``Intent`` of
-        :mod:`diagrams.scenario`) and the cubes' edge length (their resting height)."""
-        from diagrams.scenario import Intent, TurnTaking  # local: the schema imports much
-
-        if not isinstance(method, TurnTaking | Intent):
-            raise ValueError(f"not a TurnTaking or Intent method: {type(method).__name__}")
-        common = dict(max_attempts=method.max_attempts, rest_z=cube_size / 2)
-        if isinstance(method, TurnTaking):
-            return cls(method=TURN_TAKING, idle_patience=method.idle_patience, **common)
-        return cls(
-            method=INTENT,
-            threshold=method.threshold,
-            likely_threshold=method.likely_threshold,
-            conflict_distance=method.conflict_distance,
-            idle_patience=method.idle_patience,
-            **common,
-        )
 
 
 @dc.dataclass(frozen=True)
@@ -401,34 +382,27 @@ class AnticipationSupervisor(LeafSystem):
     """The ``turn_taking`` or ``intent`` supervisor (see the module docstring for the rules).
 
     Args:
-        method: ``"turn_taking"`` or ``"intent"``, or a :class:`SupervisorParams`.
+        params: the :class:`SupervisorParams` (the method and its thresholds).
         cube_count: how many cubes there are (N).
         box: the :class:`~systems.packing_task.BoxRegion` (cubes in it are never chosen).
         base_xy: the robot base's (x, y) in world; nearer cubes go first.
         period: the update period, s (the robot controller's).
-        **params: :class:`SupervisorParams` fields (threshold, likely_threshold, ...) when
-            ``method`` is a name.
     """
 
     def __init__(
         self,
-        method: str | SupervisorParams,
+        params: SupervisorParams,
         cube_count: int,
         box: task.BoxRegion,
         base_xy,
-        period: float = 0.01,
-        **params,
+        period: float = CONTROL_PERIOD,
     ):
         super().__init__()
-        if isinstance(method, SupervisorParams):
-            if params:
-                raise ValueError(f"give either SupervisorParams or fields, not both: {params}")
-            prm = method
-        else:
-            prm = SupervisorParams(method=method, **params)
+        if not isinstance(params, SupervisorParams):
+            raise TypeError(f"params: expected SupervisorParams, got {type(params).__name__}")
         if cube_count < 1:
             raise ValueError(f"cube_count must be at least 1, got {cube_count}")
-        self.core = SupervisorCore(cube_count, base_xy, prm)
+        self.core = SupervisorCore(cube_count, base_xy, params)
         self._box = box
         n = int(cube_count)
         self._n = n

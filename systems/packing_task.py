@@ -1,11 +1,12 @@
 """The packing task's shared vocabulary: phase and command codes, the agent status layout, the box.
 
 Every agent controller (the robot's :class:`~systems.ur5e_differential_ik.Ur5eDifferentialIk`,
-later the simulated human) publishes the same status vector, every supervisor sends the robot the
-same task command, and the task logger reads both; the codes live here so they agree.
+the :class:`~systems.simulated_human.SimulatedHuman`) publishes the same status vector, every
+supervisor sends the robot the same task command, and the task logger reads both; the codes live
+here so they agree.
 
-Phases of one pick-and-place (``DESIGN.md``): reach, grasp, transport, release, retreat; idle in
-between (at home).
+Phases of one pick-and-place: reach, grasp, transport, release, retreat; idle in between (at
+home).
 
 Agent status, a vector of ``STATUS_SIZE`` entries:
 

@@ -7,3 +7,4 @@ scenario's (tests/test_adapters_*.py).
 
 OBSERVATION_RATE = 30.0  # Hz: mocap, gaze, object detections and estimator updates
 OBSERVATION_PERIOD = 1.0 / OBSERVATION_RATE  # s
+CONTROL_PERIOD = 0.01  # s: the robot controller and its supervisors (100 Hz)

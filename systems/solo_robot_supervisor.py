@@ -5,7 +5,8 @@ robot's base (in the table plane; ties by index), waits until the robot has acce
 (its status names the cube and is no longer done) and finished it (done again), and sends
 ``NONE`` for one period before choosing the next, so a cube that was not packed can be commanded
 again. A cube is given up after ``max_attempts`` commands. When every cube is in the box it
-sends ``NONE`` for good. It sends the same command type a later ``AnticipationSupervisor`` does.
+sends ``NONE`` for good. Its commands are those of
+:class:`~systems.anticipation_supervisor.AnticipationSupervisor`.
 
 The numerical core is :func:`next_cube`.
 
@@ -24,6 +25,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import packing_task as task
+from systems.rates import CONTROL_PERIOD
 
 # State: [action, cube, accepted, attempts per cube (N)].
 _ACTION, _CUBE, _ACCEPTED = range(3)
@@ -64,7 +66,7 @@ class SoloRobotSupervisor(LeafSystem):
         cube_count: int,
         box: task.BoxRegion,
         base_xy,
-        period: float = 0.01,
+        period: float = CONTROL_PERIOD,
         max_attempts: int = 3,
     ):
         super().__init__()

@@ -84,6 +84,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from diagrams import ur5e_model
 from systems import packing_task as task
+from systems.rates import CONTROL_PERIOD
 
 # Controller modes (finer than the task phases).
 (
@@ -590,7 +591,7 @@ class Ur5eDifferentialIk(LeafSystem):
         cube_count: int,
         cube_size: float,
         limits: MotionLimits = MotionLimits(),  # noqa: B008 (frozen dataclass)
-        control_period: float = 0.01,
+        control_period: float = CONTROL_PERIOD,
     ):
         super().__init__()
         home = np.asarray(home, dtype=float)

@@ -58,7 +58,8 @@ class Harness:
     """One supervisor and Context with fixed inputs; ``tick`` runs one periodic update."""
 
     def __init__(self, method="intent", context=None, system=None, **params):
-        self.sys = system or AnticipationSupervisor(method, N, BOX, BASE, PERIOD, **params)
+        prm = SupervisorParams(method=method, **params)
+        self.sys = system or AnticipationSupervisor(prm, N, BOX, BASE, PERIOD)
         self.ctx = context or self.sys.CreateDefaultContext()
         self.t = 0.0
         self.set(
@@ -139,18 +140,6 @@ def test_bad_parameters_are_named():
         SupervisorParams(threshold=0.5, likely_threshold=0.2)
     with pytest.raises(ValueError, match="max_attempts must be at least 1"):
         SupervisorParams(max_attempts=0)
-
-
-def test_parameters_come_from_the_scenario_method():
-    from diagrams.scenario import Hold, Intent, TurnTaking
-
-    prm = SupervisorParams.from_scenario(Intent(threshold=0.08, max_attempts=2), 0.05)
-    assert prm.method == "intent" and prm.threshold == 0.08 and prm.max_attempts == 2
-    assert prm.rest_z == pytest.approx(0.025)
-    assert prm.likely_threshold == Intent().likely_threshold
-    assert SupervisorParams.from_scenario(TurnTaking()).method == "turn_taking"
-    with pytest.raises(ValueError, match="not a TurnTaking or Intent method: Hold"):
-        SupervisorParams.from_scenario(Hold())
 
 
 def _observation(**kw):
@@ -405,7 +394,7 @@ def test_two_contexts_are_independent_and_reinitialising_resets():
 
 
 def test_unconnected_probabilities_mean_no_posterior():
-    system = AnticipationSupervisor("intent", N, BOX, BASE)
+    system = AnticipationSupervisor(SupervisorParams(), N, BOX, BASE)
     ctx = system.CreateDefaultContext()
     system.GetInputPort("human_phase").FixValue(ctx, [task.RETREAT])
     system.GetInputPort("human_phase_start").FixValue(ctx, [0.0])
@@ -414,8 +403,8 @@ def test_unconnected_probabilities_mean_no_posterior():
     values = system.EvalUniquePeriodicDiscreteUpdate(ctx)
     ctx.SetDiscreteState(values.get_vector(0).CopyToVector())
     assert system.GetOutputPort("task_command").Eval(ctx).tolist() == [task.PICK, 0]
-    with pytest.raises(ValueError, match="give either SupervisorParams or fields"):
-        AnticipationSupervisor(SupervisorParams(), N, BOX, BASE, threshold=0.1)
+    with pytest.raises(TypeError, match="params: expected SupervisorParams, got str"):
+        AnticipationSupervisor("intent", N, BOX, BASE)
 
 
 # ------------------------------------------------------------------------------ closed loop
@@ -436,7 +425,7 @@ def test_closed_loop_with_the_robot_controller_pick_wait_then_place():
         Ur5eDifferentialIk(X_base, scenario.robot.home_posture, box, n, s.cube_size)
     )
     supervisor = builder.AddSystem(
-        AnticipationSupervisor("intent", n, box, X_base.translation()[:2], rest_z=z)
+        AnticipationSupervisor(SupervisorParams(rest_z=z), n, box, X_base.translation()[:2])
     )
 
     def source(value):

@@ -94,7 +94,7 @@ def test_the_run_finishes_at_the_end_of_the_retreat_with_the_phases_in_order(one
     assert 3.0 < record.T < 5.0
     assert record.phases["human"] == [["idle", 0.0, record.finish_time, -1]]
     assert record.conflicts == 0
-    # DESIGN: >= 10 cm; the resting hand is off the table edge, beside the cube region.
+    # At least 10 cm; the resting hand is off the table edge, beside the cube region.
     assert record.min_separation is not None and record.min_separation >= 0.10
 
 

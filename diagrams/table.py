@@ -1,0 +1,287 @@
+"""Table I of the paper from the runs' summaries: Markdown, JSON and CSV.
+
+:func:`aggregate` gathers, per method, the runs, the successes, the failures and every metric's
+statistics (:func:`diagrams.statistics.describe`), the paired tests of intent against
+turn-taking per layout (:func:`diagrams.statistics.paired_t`, exact
+:func:`diagrams.statistics.wilcoxon_signed_rank`) and the checks of the paper's claims;
+:func:`format_table` writes it as Markdown beside the paper's values; :func:`write_table` writes
+``table1.md``, ``table1.json`` (null for NaN), ``table1.csv`` and ``table1_runs.csv``.
+
+Metrics are read from the summaries with ``.get``: one a summary lacks (or holds as None) is
+absent (NaN in the table).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from diagrams.statistics import describe, paired_t, wilcoxon_signed_rank
+
+# Table I of the paper: method -> metric -> (mean, std), s.
+PAPER = {
+    "solo_human": {"T": (57.05, 4.49)},
+    "solo_robot": {"T": (64.55, 1.33)},
+    "turn_taking": {
+        "T": (40.69, 6.68),
+        "FD": (-0.85, 0.07),
+        "RI": (1.09, 0.62),
+        "HI": (2.02, 0.74),
+    },
+    "intent": {"T": (36.49, 2.78), "FD": (-2.91, 0.26), "RI": (0.62, 0.22), "HI": (0.97, 0.28)},
+}
+PAPER_NAMES = {
+    "solo_human": "Solo human",
+    "solo_robot": "Solo robot",
+    "turn_taking": "Collab. baseline (turn-taking)",
+    "intent": "Intent",
+}
+# (summary key, label, format) in table order.
+METRICS = [
+    ("T", "T, task time (s)", ".2f"),
+    ("FD", "FD, functional delay (s)", ".2f"),
+    ("RI", "RI, robot idle per cycle (s)", ".2f"),
+    ("HI", "HI, human idle per cycle (s)", ".2f"),
+    ("H_IDLE", "H-IDLE (share of T)", ".3f"),
+    ("R_IDLE", "R-IDLE (share of T)", ".3f"),
+    ("C_ACT", "C-ACT (share of T)", ".3f"),
+    ("F_DEL", "F-DEL (share of T)", ".3f"),
+    ("conflicts", "same-cube conflicts", ".2f"),
+    ("box_conflicts", "box conflicts", ".2f"),
+    ("min_separation", "min. hand-robot separation (m)", ".3f"),
+]
+PAIRED = ("intent", "turn_taking")  # the paired test: first minus second, per layout
+PAIRED_KEYS = ("T", "FD")
+
+
+def metric(summary: dict | None, key: str) -> float:
+    """A summary's metric as a float; NaN when absent, None or not a number."""
+    if not summary:
+        return math.nan
+    value = summary.get(key)
+    try:
+        return float(value) if value is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def succeeded(summary: dict | None) -> bool:
+    """Every cube ended in the box (and the run says it succeeded)."""
+    if not summary or not summary.get("success"):
+        return False
+    cubes, inside = summary.get("cubes"), summary.get("cubes_in_box")
+    return cubes is None or inside is None or inside == cubes
+
+
+def aggregate(summaries: dict[str, list[dict]]) -> dict:
+    """Per method: runs, successes, failures and every metric's statistics; the paired tests;
+    the checks of the paper's claims."""
+    table = {"methods": {}, "paper": PAPER}
+    for method, runs in summaries.items():
+        runs = list(runs)
+        metrics = {key: describe(metric(s, key) for s in runs) for key, _, _ in METRICS}
+        failures = [
+            {"run": s.get("run", i), "seed": s.get("seed"), "failure": s.get("failure", "")}
+            for i, s in enumerate(runs)
+            if s is not None and not succeeded(s)
+        ]
+        table["methods"][method] = {
+            "runs": len(runs),
+            "success": sum(succeeded(s) for s in runs),
+            "failed": failures,
+            "conflicts_total": int(np.nansum([metric(s, "conflicts") for s in runs] or [0])),
+            "wall_time": float(np.nansum([metric(s, "wall_time") for s in runs] or [0])),
+            "metrics": metrics,
+        }
+    table["paired"] = paired_tests(summaries)
+    table["checks"] = checks(table)
+    return table
+
+
+def paired_tests(summaries: dict, a: str = PAIRED[0], b: str = PAIRED[1]) -> dict:
+    """``a`` minus ``b`` per layout (same run index), for T and FD; {} when either is missing."""
+    if a not in summaries or b not in summaries:
+        return {}
+    out = {}
+    for key in PAIRED_KEYS:
+        pairs = [
+            (metric(x, key), metric(y, key))
+            for x, y in zip(summaries[a], summaries[b], strict=False)
+        ]
+        d = np.array([x - y for x, y in pairs if math.isfinite(x) and math.isfinite(y)])
+        t, df, p_t = paired_t(d)
+        w, n_w, p_w = wilcoxon_signed_rank(d) if len(d) else (math.nan, 0, math.nan)
+        out[key] = {
+            "n": len(d),
+            "mean_difference": float(d.mean()) if len(d) else math.nan,
+            "t": t,
+            "df": df,
+            "p_t": p_t,
+            "wilcoxon_w_plus": w,
+            "wilcoxon_n": n_w,
+            "p_wilcoxon": p_w,
+        }
+    return out
+
+
+def checks(table: dict) -> list[dict]:
+    """The paper's claims, each passed, failed or not run."""
+    m = table["methods"]
+
+    def mean(method, key):
+        return m[method]["metrics"][key]["mean"] if method in m else math.nan
+
+    order = ["intent", "turn_taking", "solo_human", "solo_robot"]
+    t = [mean(x, "T") for x in order]
+    rows = []
+
+    def add(name, values, ok, detail):
+        if any(not math.isfinite(v) for v in values):
+            rows.append({"check": name, "result": "not run", "detail": detail})
+        else:
+            rows.append({"check": name, "result": "pass" if ok else "FAIL", "detail": detail})
+
+    add(
+        "T: intent < turn-taking < solo human < solo robot",
+        t,
+        all(x < y for x, y in zip(t, t[1:], strict=False)),
+        " < ".join(f"{name} {v:.2f}" for name, v in zip(order, t, strict=True)),
+    )
+    fd = [mean("intent", "FD"), mean("turn_taking", "FD")]
+    add("FD: intent < turn-taking", fd, fd[0] < fd[1], f"{fd[0]:.2f} vs {fd[1]:.2f} s")
+    add(
+        "T intent <= 0.92 x T turn-taking (paper 0.90)",
+        t[:2],
+        t[0] <= 0.92 * t[1],
+        f"ratio {t[0] / t[1]:.3f}" if t[1] else "",
+    )
+    conflicts = m["intent"]["conflicts_total"] if "intent" in m else math.nan
+    add("zero same-cube conflicts in intent", [conflicts], conflicts == 0, f"{conflicts}")
+    lows = [v["metrics"]["min_separation"]["min"] for v in m.values()]
+    lows = [x for x in lows if math.isfinite(x)]
+    low = min(lows, default=math.nan)
+    add("hand-robot separation >= 10 cm in every run", [low], low >= 0.10, f"min {low:.3f} m")
+    runs = sum(v["runs"] for v in m.values())
+    ok = sum(v["success"] for v in m.values())
+    add("every run ends with every cube in the box", [runs], ok == runs, f"{ok} of {runs} runs")
+    return rows
+
+
+def _cell(stats: dict, fmt: str) -> str:
+    mean, std = stats["mean"], stats["std"]
+    if not math.isfinite(mean):
+        return "NaN"
+    return f"{mean:{fmt}} ± {std:{fmt}}" if math.isfinite(std) else f"{mean:{fmt}}"
+
+
+def _p(p: float) -> str:
+    return "NaN" if not math.isfinite(p) else (f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}")
+
+
+def format_table(table: dict, wall_time: float | None = None) -> str:
+    """Markdown: Table I beside the paper's, the failures, the paired tests, the checks."""
+    methods = list(table["methods"])
+    header = ["metric"] + [c for m in methods for c in (f"**{m}**", "paper")]
+    lines = [
+        "# Table I: task performance and fluency (mean ± std over runs)",
+        "",
+        "| " + " | ".join(header) + " |",
+        "|" + "---|" * len(header),
+    ]
+    for key, label, fmt in METRICS:
+        cells = [label]
+        for m in methods:
+            cells.append(_cell(table["methods"][m]["metrics"][key], fmt))
+            paper = PAPER.get(m, {}).get(key)
+            cells.append(f"{paper[0]:.2f} ± {paper[1]:.2f}" if paper else "")
+        lines.append("| " + " | ".join(cells) + " |")
+    for label, field in [("runs", "runs"), ("success (every cube in the box)", "success")]:
+        cells = [label] + [c for m in methods for c in (str(table["methods"][m][field]), "")]
+        lines.append("| " + " | ".join(cells) + " |")
+    cells = ["min. separation over runs (m)"]
+    for m in methods:
+        low = table["methods"][m]["metrics"]["min_separation"]["min"]
+        cells += ["NaN" if not math.isfinite(low) else f"{low:.3f}", ""]
+    lines.append("| " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "Paper columns: " + "; ".join(f"{m} = {PAPER_NAMES[m]}" for m in PAPER) + ". FD, RI, HI "
+        "in signed seconds (RI, HI: mean idle gap per pick-and-place cycle); H-IDLE, R-IDLE, "
+        "C-ACT, F-DEL: Hoffman's fractions of the task time. NaN: no run has the metric.",
+        "",
+    ]
+    failed = [(m, f) for m in methods for f in table["methods"][m]["failed"]]
+    lines.append("## Failed runs")
+    lines.append("")
+    lines += [f"- {m} run {f['run']} (seed {f['seed']}): {f['failure']}" for m, f in failed] or [
+        "none"
+    ]
+    lines += ["", f"## Paired test: {PAIRED[0]} minus {PAIRED[1]}, per layout", ""]
+    if table["paired"]:
+        lines += [
+            "| metric | pairs | mean difference | t (df) | p (t-test) | W+ | p (exact Wilcoxon) |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for key, r in table["paired"].items():
+            lines.append(
+                f"| {key} | {r['n']} | {r['mean_difference']:.3f} | {r['t']:.3f} ({r['df']}) | "
+                f"{_p(r['p_t'])} | {r['wilcoxon_w_plus']:g} | {_p(r['p_wilcoxon'])} |"
+            )
+        lines += ["", "Two-sided p-values; the Wilcoxon test is exact (zero differences dropped)."]
+    else:
+        lines.append(f"not run (needs both {PAIRED[0]} and {PAIRED[1]})")
+    lines += ["", "## Checks (the paper's claims)", ""]
+    lines += [f"- [{c['result']}] {c['check']}: {c['detail']}" for c in table["checks"]]
+    simulated = sum(v["wall_time"] for v in table["methods"].values())
+    lines += ["", f"Simulation wall time, summed over runs: {simulated:.1f} s."]
+    if wall_time is not None:
+        lines.append(f"Wall time of the invocation that wrote this table: {wall_time:.1f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def _jsonable(value):
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    return value
+
+
+def write_table(summaries: dict, out, wall_time: float | None = None) -> list[Path]:
+    """Writes table1.md, table1.json (null for NaN), table1.csv and table1_runs.csv."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = aggregate(summaries)
+    table["wall_time"] = wall_time
+    paths = [out / f"table1.{ext}" for ext in ("md", "json", "csv")] + [out / "table1_runs.csv"]
+    paths[0].write_text(format_table(table, wall_time))
+    paths[1].write_text(json.dumps(_jsonable(table), indent=2) + "\n")
+    with paths[2].open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["method", "metric", "mean", "std", "n", "paper_mean", "paper_std"])
+        for m, row in table["methods"].items():
+            for key, _, _ in METRICS:
+                s = row["metrics"][key]
+                paper = PAPER.get(m, {}).get(key, ("", ""))
+                writer.writerow([m, key, s["mean"], s["std"], s["n"], *paper])
+    keys = [k for k, _, _ in METRICS]
+    with paths[3].open("w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["method", "run", "seed", "success", *keys, "failure"])
+        for m, runs in summaries.items():
+            for i, s in enumerate(runs):
+                s = s or {}
+                writer.writerow(
+                    [m, s.get("run", i), s.get("seed"), succeeded(s)]
+                    + [metric(s, k) for k in keys]
+                    + [s.get("failure", "")]
+                )
+    return paths
