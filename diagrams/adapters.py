@@ -8,6 +8,8 @@ parameter classes carry no default that disagrees (tests/test_adapters_*.py).
 
 from __future__ import annotations
 
+import dataclasses as dc
+
 from diagrams.scenario import Intent, Scenario, TurnTaking
 from diagrams.scene_models import BOX_WALL
 from systems.anticipation_supervisor import INTENT, TURN_TAKING, SupervisorParams
@@ -40,23 +42,19 @@ def motion_limits(scenario: Scenario) -> MotionLimits:
     )
 
 
+# The anticipation supervisor's rule for each scenario method it runs.
+_SUPERVISOR_RULES = {TurnTaking: TURN_TAKING, Intent: INTENT}
+
+
 def supervisor_params(scenario: Scenario) -> SupervisorParams:
     """The anticipation supervisor's parameters from the scenario's ``TurnTaking`` or ``Intent``
-    method; a cube rests with its centre at half its edge length."""
+    method (each of its fields is the parameter of that name); a cube rests with its centre at
+    half its edge length."""
     method = scenario.supervisor.method
-    common = dict(max_attempts=method.max_attempts, rest_z=scenario.scene.cube_size / 2)
-    if isinstance(method, TurnTaking):
-        return SupervisorParams(method=TURN_TAKING, idle_patience=method.idle_patience, **common)
-    if isinstance(method, Intent):
-        return SupervisorParams(
-            method=INTENT,
-            threshold=method.threshold,
-            likely_threshold=method.likely_threshold,
-            conflict_distance=method.conflict_distance,
-            idle_patience=method.idle_patience,
-            **common,
-        )
-    raise ValueError(f"not a TurnTaking or Intent method: {type(method).__name__}")
+    rule = _SUPERVISOR_RULES.get(type(method))
+    if rule is None:
+        raise ValueError(f"not a TurnTaking or Intent method: {type(method).__name__}")
+    return SupervisorParams(method=rule, rest_z=scenario.scene.cube_size / 2, **dc.asdict(method))
 
 
 # ---------------------------------------------------------------------------------------------

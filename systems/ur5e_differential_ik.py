@@ -56,7 +56,7 @@ The numerical core is :class:`ArmKinematics` (FK and one differential-IK step) a
     name: Ur5eDifferentialIk
     input_ports:
     - task_command      (2: [action, cube], codes in systems.packing_task)
-    - cube_poses        (4 N: per cube [x, y, z, yaw] in world; true now, perceived later)
+    - cube_poses        (4 N: per cube [x, y, z, yaw] in world, the true poses)
     - robot_state       (12: measured [q, v]; read at initialisation)
     - robot_attached    (1: the cube the attachment holds for the robot, or -1)
     - speed_scale       (1: in [0, 1]; 1 when not connected)

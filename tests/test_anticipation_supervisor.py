@@ -24,6 +24,7 @@ from systems.anticipation_supervisor import (
     risk,
     valid_probabilities,
 )
+from systems.rates import CONTROL_PERIOD
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
 
 REPO = Path(__file__).resolve().parents[1]
@@ -39,7 +40,7 @@ N = len(XY)
 # The human reaches for c1: c0, c2, c3 are safe, c3 the farthest from c1 (0.32 m vs 0.30, 0.20).
 FOCUSED = np.array([0.01, 0.90, 0.01, 0.01, 0.02, 0.05])
 FLAT = np.array([0.19, 0.19, 0.19, 0.19, 0.19, 0.05])
-PERIOD = 0.01
+PERIOD = CONTROL_PERIOD
 
 
 def _reaching(cube, held=-1.0):

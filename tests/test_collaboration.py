@@ -1,14 +1,23 @@
-"""The collaboration Diagram at rest: cubes stay put, arms hold home, contexts are independent."""
+"""The collaboration Diagram at rest: cubes stay put, arms hold home, contexts are independent;
+the method registry builds every method; the run summary's summary.json."""
 
+import json
+import typing
 from pathlib import Path
 
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from diagrams import human_model
-from diagrams.collaboration import MakeCollaborationDiagram, cube_poses
-from diagrams.scenario import load_scenario
+from diagrams import human_model, methods
+from diagrams.collaboration import (
+    MakeCollaborationDiagram,
+    RunSummary,
+    SimulationResult,
+    cube_poses,
+)
+from diagrams.scenario import SupervisorMethod, TurnTaking, load_scenario
+from systems.task_logger import TaskLog
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -87,3 +96,57 @@ def test_two_contexts_simulate_independently_and_reinitialising_reproduces():
     a.AdvanceTo(0.6)
     np.testing.assert_allclose(cube_poses(built, a.get_context()), first, atol=1e-12)
     assert b.get_context().get_time() == pytest.approx(0.2)
+
+
+def test_the_registry_builds_every_method_of_the_scenario_union():
+    assert list(methods.METHODS) == list(typing.get_args(SupervisorMethod))
+    assert [spec.name for spec in methods.METHODS.values()] == [
+        "hold", "scripted", "solo_robot", "solo_human", "turn_taking", "intent",
+    ]  # fmt: skip
+    assert methods.spec_of(TurnTaking()).build is methods.turn_taking
+    with pytest.raises(ValueError, match="no builder for the method str"):
+        methods.spec_of("intent")
+
+
+def test_the_method_wiring_names_what_each_method_has():
+    scenario = load_scenario(REPO / "scenarios/test_small.yaml")
+    hold = MakeCollaborationDiagram(scenario)
+    assert (hold.controller, hold.human, hold.supervisor, hold.inference) == (None,) * 4
+    scenario.supervisor.method = TurnTaking()
+    turn = MakeCollaborationDiagram(scenario)
+    assert turn.supervisor.params.method == "turn_taking" and turn.inference is None
+    assert turn.controller is not None and turn.human is not None
+    assert turn.diagram.HasSubsystemNamed("anticipation_supervisor")
+    assert not turn.diagram.HasSubsystemNamed("abc_intent_estimator")
+
+
+def _log(finished: bool) -> TaskLog:
+    phases = {"robot": [["idle", 0.0, 0.5, -1], ["reach", 0.5, 1.5, 0]], "human": []}
+    return TaskLog(
+        finished=finished, T=1.0 if finished else None, cubes_in_box=1 if finished else 0,
+        conflicts=0, box_conflicts=0, min_separation=0.2, first_motion=0.5,
+        finish_time=1.5 if finished else None, phases=phases,
+    )  # fmt: skip
+
+
+def test_the_run_summary_writes_summary_json_keys_in_order(tmp_path):
+    poses = np.zeros((1, 7))
+    done = SimulationResult("solo_robot", 3, 1.5, 0.5, poses, poses, _log(True)).run_summary()
+    fluency = ["FD", "RI", "HI", "RI_total", "HI_total", "H_IDLE", "R_IDLE", "C_ACT", "F_DEL"]
+    head = ["method", "seed", "success", "T", "cubes_in_box", "cubes"]
+    tail = ["conflicts", "box_conflicts", "min_separation", "sim_time", "wall_time"]
+    keys = head + fluency + ["robot_cycles", "human_cycles"] + tail + ["real_time_factor"]
+    assert list(done.to_dict()) == keys + ["phases"]
+    assert done.to_dict()["real_time_factor"] == 3.0 and done.to_dict()["T"] == 1.0
+    done.run, done.layout_seed = 2, 5
+    path = done.write(tmp_path / "run" / "summary.json")
+    assert path.read_text() == json.dumps(done.to_dict(), indent=2) + "\n"
+    assert list(json.loads(path.read_text()))[-3:] == ["phases", "run", "layout_seed"]
+    timeout = SimulationResult("solo_robot", 3, 9.0, 1.0, poses, poses, _log(False)).summary()
+    assert list(timeout)[-2:] == ["phases", "failure"] and timeout["T"] is None
+    assert timeout["failure"] == "timeout: 0 of 1 cubes rest in the box after 9.0 s"
+    raised = RunSummary.raised("intent", 4, ValueError("bad value\nmore"))
+    assert raised.to_dict() == {
+        "method": "intent", "seed": 4, "success": False, "T": None,
+        "failure": "error: ValueError: bad value", "error": True,
+    }  # fmt: skip

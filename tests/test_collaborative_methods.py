@@ -4,6 +4,7 @@
 import json
 
 import pytest
+from test_intent_overlay import _animation
 
 from diagrams.collaboration import simulate
 from diagrams.scenario import Intent, TurnTaking, load_scenario
@@ -50,7 +51,6 @@ def test_every_run_keeps_the_hand_10_cm_from_the_robot(runs):
 def test_intent_replay_with_overlays_stays_small(runs):
     summaries, html = runs
     size = html.stat().st_size
-    from test_intent_overlay import _animation
 
     animated = _animation(html.read_text())
     # The overlay's tiles and markers are animated in the replay, beside the scene's bodies.

@@ -4,16 +4,16 @@ the phase diagram, and the statistics on hand-computed examples."""
 import dataclasses as dc
 import json
 import math
-import typing
 from pathlib import Path
 
 import numpy as np
 import pytest
 from scripts import run_hrc
 
+from diagrams import dataset, methods, statistics, table
 from diagrams import experiment as ex
-from diagrams import scenario as scenario_module
-from diagrams.scenario import Hold, SoloRobot, load_scenario
+from diagrams.figures import plot_phase_diagram
+from diagrams.scenario import Hold, ScenarioError, SoloRobot, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "scenarios/test_experiment_4.yaml"
@@ -122,9 +122,9 @@ def test_a_timed_out_run_is_reported_not_dropped(tmp_path):
     summary = result.summaries["solo_robot"][0]
     assert summary["success"] is False and summary["T"] is None
     assert summary["failure"].startswith("timeout")
-    ex.write_table(result.summaries, tmp_path)
-    table = json.loads((tmp_path / "table1.json").read_text())
-    row = table["methods"]["solo_robot"]
+    table.write_table(result.summaries, tmp_path)
+    written = json.loads((tmp_path / "table1.json").read_text())
+    row = written["methods"]["solo_robot"]
     assert (row["runs"], row["success"]) == (1, 0)
     assert row["failed"][0]["failure"].startswith("timeout")
     assert row["metrics"]["T"]["mean"] is None  # NaN in the table, null in the JSON
@@ -132,15 +132,16 @@ def test_a_timed_out_run_is_reported_not_dropped(tmp_path):
 
 
 def test_an_exception_becomes_a_failed_summary_with_its_traceback():
-    from pydrake.common.yaml import yaml_dump_typed
-
     scenario = load_scenario(SCENARIO)
     scenario.robot.tcp_speed = 50.0  # rejected by the validation inside the run
-    result = ex.run_one((yaml_dump_typed(scenario), "solo_robot", 3))
-    summary = result["summary"]
+    result = ex.run_one((scenario, "solo_robot", 3))
+    summary = result.summary.to_dict()
     assert (summary["success"], summary["run"], summary["seed"]) == (False, 3, 3)
     assert summary["error"] and "ScenarioError" in summary["failure"]
-    assert "robot.tcp_speed" in result["traceback"] and "Traceback" in result["traceback"]
+    assert list(summary) == ["method", "seed", "success", "T", "failure", "error", "run"] + [
+        "layout_seed"
+    ]
+    assert "robot.tcp_speed" in result.traceback and "Traceback" in result.traceback
 
 
 @pytest.fixture(scope="module")
@@ -163,8 +164,6 @@ def test_ray_backend_gives_the_process_backends_summaries(experiment_dir, local_
 
 
 def test_dataset_on_ray_matches_the_process_pool(local_ray, tmp_path):
-    from diagrams import dataset
-
     scenario = load_scenario(REPO / "scenarios/default.yaml")
     a = dataset.generate_dataset(scenario, 6, tmp_path / "p.npz", workers=2, chunk_size=3)
     b = dataset.generate_dataset(
@@ -181,18 +180,21 @@ def test_dataset_on_ray_matches_the_process_pool(local_ray, tmp_path):
 
 
 def test_methods_are_found_by_their_snake_case_class_name(monkeypatch):
-    assert {"hold", "scripted", "solo_robot"} <= set(ex.method_classes())
-    with pytest.raises(scenario_module.ScenarioError, match="unknown method.*nope.*solo_robot"):
+    assert {"hold", "scripted", "solo_robot", "solo_human", "turn_taking", "intent"} == set(
+        ex.method_classes()
+    )
+    with pytest.raises(ScenarioError, match="unknown method.*nope.*solo_robot"):
         ex.check_methods(["solo_robot", "nope"])
 
     @dc.dataclass
-    class TurnTaking:
+    class HandOver:
         gap: float = 0.5
 
-    union = typing.Union[Hold, SoloRobot, TurnTaking]  # noqa: UP007 (as the scenario's union)
-    monkeypatch.setattr(scenario_module, "SupervisorMethod", union)
-    assert ex.method_classes()["turn_taking"] is TurnTaking
-    assert ex.check_methods(["turn_taking", "solo_robot"]) == ["turn_taking", "solo_robot"]
+    # A method added to the registry is available at once.
+    monkeypatch.setitem(methods.METHODS, HandOver, methods.MethodSpec(HandOver, methods.hold_home))
+    assert ex.method_classes()["hand_over"] is HandOver
+    assert ex.check_methods(["hand_over", "solo_robot"]) == ["hand_over", "solo_robot"]
+    assert ex.run_scenario(load_scenario(SCENARIO), "hand_over", 0).supervisor.method == HandOver()
 
 
 def test_the_method_replaces_the_scenarios_and_keeps_its_own_parameters():
@@ -210,36 +212,38 @@ def test_the_method_replaces_the_scenarios_and_keeps_its_own_parameters():
 
 def test_betainc_matches_closed_forms():
     for x in (0.1, 0.37, 0.8):
-        assert ex.betainc(1, 1, x) == pytest.approx(x, abs=1e-12)
-        assert ex.betainc(3, 1, x) == pytest.approx(x**3, abs=1e-12)
-        assert ex.betainc(1, 4, x) == pytest.approx(1 - (1 - x) ** 4, abs=1e-12)
-        assert ex.betainc(2.5, 0.5, x) == pytest.approx(1 - ex.betainc(0.5, 2.5, 1 - x), abs=1e-12)
+        assert statistics.betainc(1, 1, x) == pytest.approx(x, abs=1e-12)
+        assert statistics.betainc(3, 1, x) == pytest.approx(x**3, abs=1e-12)
+        assert statistics.betainc(1, 4, x) == pytest.approx(1 - (1 - x) ** 4, abs=1e-12)
+        assert statistics.betainc(2.5, 0.5, x) == pytest.approx(
+            1 - statistics.betainc(0.5, 2.5, 1 - x), abs=1e-12
+        )
 
 
 def test_paired_t_p_values_match_closed_forms_and_the_textbook():
     # df = 2: P(|T| > t) = 1 - t / sqrt(t^2 + 2). d = [1, 2, 6]: mean 3, sd sqrt(7).
-    t, df, p = ex.paired_t([1.0, 2.0, 6.0])
+    t, df, p = statistics.paired_t([1.0, 2.0, 6.0])
     assert t == pytest.approx(3 / (math.sqrt(7) / math.sqrt(3)))
     assert df == 2
     assert p == pytest.approx(1 - t / math.sqrt(t * t + 2), abs=1e-12)
     # df = 1 (Cauchy): P(|T| > t) = 1 - 2 atan(t) / pi. d = [1, 3]: t = 2 / (sqrt(2)/sqrt(2)) = 2.
-    t, df, p = ex.paired_t([1.0, 3.0])
+    t, df, p = statistics.paired_t([1.0, 3.0])
     assert (t, df) == (pytest.approx(2.0), 1)
     assert p == pytest.approx(1 - 2 * math.atan(2.0) / math.pi, abs=1e-12)
     # Tables: t = 2.228 at 10 degrees of freedom is the two-sided 5 % point.
-    assert ex.betainc(5.0, 0.5, 10 / (10 + 2.228**2)) == pytest.approx(0.05, abs=2e-4)
+    assert statistics.betainc(5.0, 0.5, 10 / (10 + 2.228**2)) == pytest.approx(0.05, abs=2e-4)
 
 
 def test_exact_wilcoxon_p_values_counted_by_hand():
     # n = 5, all positive: W+ = 15, the one most extreme of 32 sign patterns, two-sided 2/32.
-    assert ex.wilcoxon_signed_rank([0.5, 1, 2, 3, 4]) == (15.0, 5, pytest.approx(2 / 32))
+    assert statistics.wilcoxon_signed_rank([0.5, 1, 2, 3, 4]) == (15.0, 5, pytest.approx(2 / 32))
     # One rank-2 difference negative: W+ = 13; W+ >= 13 in 3 of 32 patterns -> p = 6/32.
-    assert ex.wilcoxon_signed_rank([1, -2, 3, 4, 5]) == (13.0, 5, pytest.approx(6 / 32))
+    assert statistics.wilcoxon_signed_rank([1, -2, 3, 4, 5]) == (13.0, 5, pytest.approx(6 / 32))
     # Zeros are dropped: the same as n = 5 all positive.
-    assert ex.wilcoxon_signed_rank([0, 1, 2, 3, 4, 5])[1:] == (5, pytest.approx(2 / 32))
+    assert statistics.wilcoxon_signed_rank([0, 1, 2, 3, 4, 5])[1:] == (5, pytest.approx(2 / 32))
     # Ties: |d| = 1, 1, 1, 2 -> midranks 2, 2, 2, 4; W+ = 8; W+ >= 8 in 4 of 16 -> p = 0.5.
-    assert ex.wilcoxon_signed_rank([1, 1, -1, 2]) == (8.0, 4, pytest.approx(0.5))
-    assert ex.wilcoxon_signed_rank([0, 0]) == (0.0, 0, 1.0)
+    assert statistics.wilcoxon_signed_rank([1, 1, -1, 2]) == (8.0, 4, pytest.approx(0.5))
+    assert statistics.wilcoxon_signed_rank([0, 0]) == (0.0, 0, 1.0)
 
 
 # ---------------------------------------------------------------------------- table
@@ -268,8 +272,8 @@ def test_table_of_handcrafted_summaries():
             _summary(2, None),  # a timeout: no T, no FD, no metric keys at all
         ],
     }
-    table = ex.aggregate(summaries)
-    intent, turn = table["methods"]["intent"], table["methods"]["turn_taking"]
+    aggregated = table.aggregate(summaries)
+    intent, turn = aggregated["methods"]["intent"], aggregated["methods"]["turn_taking"]
     assert intent["metrics"]["T"] == pytest.approx(
         {"mean": 32.0, "std": 2.0, "n": 3, "min": 30.0, "max": 34.0}
     )
@@ -278,15 +282,15 @@ def test_table_of_handcrafted_summaries():
     assert turn["failed"] == [
         {"run": 2, "seed": 2, "failure": "timeout: 2 of 4 cubes rest in the box after 60.0 s"}
     ]
-    paired = table["paired"]["T"]  # layouts 0 and 1 only: differences -10, -7
+    paired = aggregated["paired"]["T"]  # layouts 0 and 1 only: differences -10, -7
     assert paired["n"] == 2 and paired["mean_difference"] == pytest.approx(-8.5)
     assert paired["wilcoxon_w_plus"] == 0.0 and paired["p_wilcoxon"] == pytest.approx(0.5)
-    results = {c["check"]: c["result"] for c in table["checks"]}
+    results = {c["check"]: c["result"] for c in aggregated["checks"]}
     assert results["FD: intent < turn-taking"] == "pass"
     assert results["zero same-cube conflicts in intent"] == "pass"
     assert results["every run ends with every cube in the box"] == "FAIL"
     assert results["T: intent < turn-taking < solo human < solo robot"] == "not run"
-    text = ex.format_table(table, wall_time=12.5)
+    text = table.format_table(aggregated, wall_time=12.5)
     assert (
         "| T, task time (s) | 32.00 ± 2.00 | 36.49 ± 2.78 | 40.50 ± 0.71 | 40.69 ± 6.68 |" in text
     )
@@ -298,8 +302,8 @@ def test_table_of_handcrafted_summaries():
 
 def test_missing_methods_and_metrics_never_crash(tmp_path):
     summaries = {"solo_robot": [None, {"T": None, "success": False}], "hold": []}
-    paths = ex.write_table(summaries, tmp_path)
+    paths = table.write_table(summaries, tmp_path)
     assert all(p.exists() for p in paths)
     assert "not run (needs both intent and turn_taking)" in paths[0].read_text()
-    figures = ex.plot_phase_diagram(summaries, tmp_path / "fig")
+    figures = plot_phase_diagram(summaries, tmp_path / "fig")
     assert [p.suffix for p in figures] == [".png", ".svg"]

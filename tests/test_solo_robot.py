@@ -10,6 +10,7 @@ from pydrake.systems.analysis import Simulator
 from diagrams.collaboration import MakeCollaborationDiagram, cube_poses, simulate
 from diagrams.scenario import ScenarioError, SoloRobot, load_scenario
 from systems import packing_task as task
+from systems.solo_robot_supervisor import next_cube
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -154,7 +155,6 @@ def test_solo_robot_on_the_default_scene_takes_the_papers_time_within_10_percent
 
 
 def test_next_cube_is_the_nearest_outside_the_box_with_attempts_left():
-    from systems.solo_robot_supervisor import next_cube
 
     poses = np.array([[0.0, 0.0, 0.02, 0.0], [0.2, 0.0, 0.02, 0.0], [0.1, 0.0, 0.02, 0.0]])
     base = np.array([0.3, 0.0])

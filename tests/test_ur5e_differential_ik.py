@@ -11,7 +11,10 @@ from diagrams.layout import robot_base_pose
 from diagrams.scenario import load_scenario
 from diagrams.scene_models import BOX_WALL
 from systems import packing_task as task
+from systems.rates import CONTROL_PERIOD
 from systems.ur5e_differential_ik import (
+    MODE_NAMES,
+    MODE_PHASE,
     ArmKinematics,
     MotionLimits,
     PickPlaceController,
@@ -22,7 +25,7 @@ from systems.ur5e_differential_ik import (
 )
 
 REPO = Path(__file__).resolve().parents[1]
-DT = 0.01
+DT = CONTROL_PERIOD
 
 
 @pytest.fixture(scope="module")
@@ -156,8 +159,6 @@ def test_a_full_cycle_places_the_cube_square_in_a_free_slot_and_returns_home(con
 
 
 def _phase_sequence(controller, run):
-    from systems.ur5e_differential_ik import MODE_NAMES, MODE_PHASE
-
     seq = []
     for entry in run.log:
         phase = MODE_PHASE[MODE_NAMES.index(entry[1])]
