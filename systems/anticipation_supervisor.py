@@ -111,7 +111,12 @@ _BUSY_HUMAN = frozenset({task.GRASP, task.TRANSPORT, task.RELEASE})
 
 @dc.dataclass(frozen=True)
 class SupervisorParams:
-    """The supervisor's method and thresholds (SI units); see the module docstring."""
+    """The supervisor's method and thresholds (SI units); see the module docstring.
+
+    A run fills them from its scenario's method; the defaults are the scenario's default
+    ``Intent`` on the default scene. ``hand_clearance``, ``lift_tolerance`` and
+    ``min_confidence`` are the supervisor's own.
+    """
 
     method: str = INTENT  # "turn_taking" or "intent"
     threshold: float = 0.05  # risk below which a candidate is safe to take

@@ -165,7 +165,9 @@ STATE_SIZE = 34
 
 @dc.dataclass(frozen=True)
 class MotionLimits:
-    """How the robot moves; the defaults are calibrated to the paper's 4.03 s per cube."""
+    """How the robot moves. A run fills the speeds and dwells from its scenario's robot section,
+    whose defaults (these) are calibrated to the paper's 4.03 s per cube; the rest are the
+    controller's own."""
 
     tcp_speed: float = 1.0  # top TCP speed along a segment, m/s
     tcp_acceleration: float = 4.5  # TCP acceleration and braking, m/s^2
