@@ -41,7 +41,7 @@ def main() -> None:
                 f"{100 * (log.T / PAPER_T - 1):+.1f} %)"
             )
         else:
-            print(f"run {i}: {result.summary()['failure']}")
+            print(f"run {i}: {result.run_summary().failure}")
         print(
             f"run {i}: {result.sim_time:.1f} s simulated in {result.wall_time:.2f} s "
             f"(real-time factor {result.real_time_factor:.2f}; on CPU time, build included, "

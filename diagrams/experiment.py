@@ -7,13 +7,14 @@ methods are paired. The method replaces the scenario's ``supervisor.method`` by 
 default-constructed member of the method registry (:data:`diagrams.methods.METHODS`) whose
 snake-case class name is the method's name (``turn_taking`` -> ``TurnTaking``); a scenario
 already using that method keeps its parameters. Workers receive the scenario itself
-(:mod:`diagrams.parallel` pickles it) and return the run's :class:`RunSummary`.
+(:mod:`diagrams.parallel` pickles it) and return the run's
+:class:`~diagrams.collaboration.RunSummary`.
 
 Files under ``out`` (``results/`` by default):
 
 * ``runs/manifest.json``: the base scenario (YAML); a folder holding another scenario's runs is
   refused, so resumed runs always belong to this experiment;
-* ``runs/<method>/run_<i>/summary.json``: the run's :class:`RunSummary` with ``run`` and
+* ``runs/<method>/run_<i>/summary.json``: the run's summary with ``run`` and
   ``layout_seed``; a failed run (a timeout, or an exception, whose traceback is kept beside it
   as ``traceback.txt``) records ``failure`` and is reported in the table, never dropped. A
   finished run is reused on the next invocation (resumable); a run that raised is run again;

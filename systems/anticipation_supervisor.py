@@ -403,8 +403,6 @@ class AnticipationSupervisor(LeafSystem):
         period: float = CONTROL_PERIOD,
     ):
         super().__init__()
-        if not isinstance(params, SupervisorParams):
-            raise TypeError(f"params: expected SupervisorParams, got {type(params).__name__}")
         if cube_count < 1:
             raise ValueError(f"cube_count must be at least 1, got {cube_count}")
         self.core = SupervisorCore(cube_count, base_xy, params)

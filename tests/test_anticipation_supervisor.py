@@ -404,8 +404,6 @@ def test_unconnected_probabilities_mean_no_posterior():
     values = system.EvalUniquePeriodicDiscreteUpdate(ctx)
     ctx.SetDiscreteState(values.get_vector(0).CopyToVector())
     assert system.GetOutputPort("task_command").Eval(ctx).tolist() == [task.PICK, 0]
-    with pytest.raises(TypeError, match="params: expected SupervisorParams, got str"):
-        AnticipationSupervisor("intent", N, BOX, BASE)
 
 
 # ------------------------------------------------------------------------------ closed loop
