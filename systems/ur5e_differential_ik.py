@@ -56,7 +56,7 @@ The numerical core is :class:`ArmKinematics` (FK and one differential-IK step) a
     name: Ur5eDifferentialIk
     input_ports:
     - task_command      (2: [action, cube], codes in systems.packing_task)
-    - cube_poses        (4 N: per cube [x, y, z, yaw] in world; true now, perceived later)
+    - cube_poses        (4 N: per cube [x, y, z, yaw] in world, the true poses)
     - robot_state       (12: measured [q, v]; read at initialisation)
     - robot_attached    (1: the cube the attachment holds for the robot, or -1)
     - speed_scale       (1: in [0, 1]; 1 when not connected)
@@ -84,6 +84,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from models import ur5e_model
 from systems import packing_task as task
+from systems.rates import CONTROL_PERIOD
 
 # Controller modes (finer than the task phases).
 (
@@ -164,7 +165,9 @@ STATE_SIZE = 34
 
 @dc.dataclass(frozen=True)
 class MotionLimits:
-    """How the robot moves; the defaults are calibrated to the paper's 4.03 s per cube."""
+    """How the robot moves. A run fills the speeds and dwells from its scenario's robot section,
+    whose defaults (these) are calibrated to the paper's 4.03 s per cube; the rest are the
+    controller's own."""
 
     tcp_speed: float = 1.0  # top TCP speed along a segment, m/s
     tcp_acceleration: float = 4.5  # TCP acceleration and braking, m/s^2
@@ -590,7 +593,7 @@ class Ur5eDifferentialIk(LeafSystem):
         cube_count: int,
         cube_size: float,
         limits: MotionLimits = MotionLimits(),  # noqa: B008 (frozen dataclass)
-        control_period: float = 0.01,
+        control_period: float = CONTROL_PERIOD,
     ):
         super().__init__()
         home = np.asarray(home, dtype=float)

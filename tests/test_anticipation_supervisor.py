@@ -24,6 +24,7 @@ from systems.anticipation_supervisor import (
     risk,
     valid_probabilities,
 )
+from systems.rates import CONTROL_PERIOD
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
 
 REPO = Path(__file__).resolve().parents[1]
@@ -39,7 +40,7 @@ N = len(XY)
 # The human reaches for c1: c0, c2, c3 are safe, c3 the farthest from c1 (0.32 m vs 0.30, 0.20).
 FOCUSED = np.array([0.01, 0.90, 0.01, 0.01, 0.02, 0.05])
 FLAT = np.array([0.19, 0.19, 0.19, 0.19, 0.19, 0.05])
-PERIOD = 0.01
+PERIOD = CONTROL_PERIOD
 
 
 def _reaching(cube, held=-1.0):
@@ -58,7 +59,8 @@ class Harness:
     """One supervisor and Context with fixed inputs; ``tick`` runs one periodic update."""
 
     def __init__(self, method="intent", context=None, system=None, **params):
-        self.sys = system or AnticipationSupervisor(method, N, BOX, BASE, PERIOD, **params)
+        prm = SupervisorParams(method=method, **params)
+        self.sys = system or AnticipationSupervisor(prm, N, BOX, BASE, PERIOD)
         self.ctx = context or self.sys.CreateDefaultContext()
         self.t = 0.0
         self.set(
@@ -139,18 +141,6 @@ def test_bad_parameters_are_named():
         SupervisorParams(threshold=0.5, likely_threshold=0.2)
     with pytest.raises(ValueError, match="max_attempts must be at least 1"):
         SupervisorParams(max_attempts=0)
-
-
-def test_parameters_come_from_the_scenario_method():
-    from diagrams.scenario import Hold, Intent, TurnTaking
-
-    prm = SupervisorParams.from_scenario(Intent(threshold=0.08, max_attempts=2), 0.05)
-    assert prm.method == "intent" and prm.threshold == 0.08 and prm.max_attempts == 2
-    assert prm.rest_z == pytest.approx(0.025)
-    assert prm.likely_threshold == Intent().likely_threshold
-    assert SupervisorParams.from_scenario(TurnTaking()).method == "turn_taking"
-    with pytest.raises(ValueError, match="not a TurnTaking or Intent method: Hold"):
-        SupervisorParams.from_scenario(Hold())
 
 
 def _observation(**kw):
@@ -405,7 +395,7 @@ def test_two_contexts_are_independent_and_reinitialising_resets():
 
 
 def test_unconnected_probabilities_mean_no_posterior():
-    system = AnticipationSupervisor("intent", N, BOX, BASE)
+    system = AnticipationSupervisor(SupervisorParams(), N, BOX, BASE)
     ctx = system.CreateDefaultContext()
     system.GetInputPort("human_phase").FixValue(ctx, [task.RETREAT])
     system.GetInputPort("human_phase_start").FixValue(ctx, [0.0])
@@ -414,8 +404,6 @@ def test_unconnected_probabilities_mean_no_posterior():
     values = system.EvalUniquePeriodicDiscreteUpdate(ctx)
     ctx.SetDiscreteState(values.get_vector(0).CopyToVector())
     assert system.GetOutputPort("task_command").Eval(ctx).tolist() == [task.PICK, 0]
-    with pytest.raises(ValueError, match="give either SupervisorParams or fields"):
-        AnticipationSupervisor(SupervisorParams(), N, BOX, BASE, threshold=0.1)
 
 
 # ------------------------------------------------------------------------------ closed loop
@@ -436,7 +424,7 @@ def test_closed_loop_with_the_robot_controller_pick_wait_then_place():
         Ur5eDifferentialIk(X_base, scenario.robot.home_posture, box, n, s.cube_size)
     )
     supervisor = builder.AddSystem(
-        AnticipationSupervisor("intent", n, box, X_base.translation()[:2], rest_z=z)
+        AnticipationSupervisor(SupervisorParams(rest_z=z), n, box, X_base.translation()[:2])
     )
 
     def source(value):
