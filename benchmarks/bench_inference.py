@@ -3,8 +3,8 @@
 Run: ``.venv/bin/python benchmarks/bench_inference.py`` (prints; asserts nothing on time).
 
 * ``start_reach`` (the paper's "first inference": one surrogate trajectory per row) and
-  ``observe`` (one later update: running sums plus normalised weights, uniform kernel, fixed
-  tolerance (the GridAbc default), no fallback) at 9,100 rows (the paper's 65 x 140 grid at 1 cm, one duration), at
+  ``observe`` (one later update: running sums plus normalised weights, a uniform kernel of
+  6 cm over 30 points, no fallback) at 9,100 rows (the paper's 65 x 140 grid at 1 cm, one duration), at
   the default grid (its cells x the default durations) and at 100,000 rows (a 250 x 400 grid
   at 2 mm, one duration); medians of 30, torch on 2 threads. The benchmark grids reach beyond
   the trained region (timing only: ``require_coverage=False``).
@@ -28,13 +28,8 @@ import numpy as np
 import torch
 
 from diagrams.scenario import load_scenario
-from systems.abc_intent_estimator import (
-    GridAbc,
-    GridPrior,
-    PhysicsGenerator,
-    SurrogateGenerator,
-    abc_reject,
-)
+from systems.abc_algorithm1 import GridPrior, PhysicsGenerator, SurrogateGenerator, abc_reject
+from systems.grid_abc import GridAbc
 from systems.reach_grid import rectangular_grid
 from systems.reach_surrogate import load_surrogate
 
@@ -88,6 +83,10 @@ def time_grid(abc: GridAbc, start, observed, repeats: int) -> tuple[float, float
     return start_ms, 1e3 * float(np.median(times))
 
 
+# The timing cases' kernel: wide enough that a noisy reach has rows within it (no fallback).
+UNIFORM = {"kernel": "uniform", "tolerance": 0.06, "window": 30}
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--physics", type=int, default=200, help="physics reaches to time")
@@ -96,7 +95,7 @@ def main(argv=None) -> None:
     torch.set_num_threads(2)
     scenario = load_scenario(None)
     surrogate = load_surrogate()
-    default = GridAbc(surrogate)
+    default = GridAbc(surrogate, threads=None, **UNIFORM)
     start = default.grid.to_world(surrogate.card.start_centre[None])[0]
     # an observation: the surrogate's own reach to a cell, 30 frames from the onset
     observed = default.make_cache(start).traj[:, :, default.n_cells + len(default.cells) // 2]
@@ -122,7 +121,9 @@ def main(argv=None) -> None:
     ]
     results = {}
     for name, grid, durations in cases:
-        abc = GridAbc(surrogate, grid, durations=durations, require_coverage=False)
+        abc = GridAbc(
+            surrogate, grid, durations=durations, require_coverage=False, threads=None, **UNIFORM
+        )
         s_ms, o_ms = time_grid(abc, start, observed, args.repeats)
         np_ms = time_numpy_observe(abc, start, observed, args.repeats)
         results[name] = (abc.n_rows, s_ms, o_ms)
@@ -132,7 +133,9 @@ def main(argv=None) -> None:
         )
 
     torch.set_num_threads(1)
-    one = GridAbc(surrogate, cases[0][1], durations=(0.9,), require_coverage=False)
+    one = GridAbc(
+        surrogate, cases[0][1], durations=(0.9,), require_coverage=False, threads=None, **UNIFORM
+    )
     one_ms = median_ms(lambda: one.start_reach(start), args.repeats)
     torch.set_num_threads(2)
     print(f"9,100 rows, torch on 1 thread: start_reach {one_ms:.2f} ms")
@@ -145,6 +148,7 @@ def main(argv=None) -> None:
         tolerance=est.tolerance,
         window=est.window,
         require_coverage=False,
+        threads=None,
     )
     # an observation from this grid's own cache, so a 1 cm tolerance accepts rows
     own = gaussian.make_cache(start).traj[:, :, gaussian.n_cells // 2].astype(float)
@@ -159,10 +163,12 @@ def main(argv=None) -> None:
     prior = GridPrior(default.grid, duration_range=surrogate.card.duration_range)
     generator = SurrogateGenerator(surrogate, start, default.grid.X_W_base)
     rng = np.random.default_rng(0)
-    window = observed[:20]
+    seen = observed[:20]
 
     def reject():
-        return abc_reject(window, prior, generator, 0.02, n=9100, budget=9100, batch=9100, rng=rng)
+        return abc_reject(
+            seen, prior, generator, 0.02, n=9100, budget=9100, batch=9100, window=30, rng=rng
+        )
 
     reject_ms = median_ms(reject, args.repeats)
     result = reject()

@@ -8,9 +8,75 @@ parameter classes carry no default that disagrees (tests/test_adapters_*.py).
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
+from systems.grid_abc import GridAbc
+from systems.priors import PriorParams, PriorWeights
+from systems.reach_grid import reach_grid
+from systems.reach_onset import OnsetParams
+from systems.reach_surrogate import load_surrogate
+from systems.reach_tracker import ReachTracker
+
 # ---------------------------------------------------------------------------------------------
 # Estimator, priors and onset
 # ---------------------------------------------------------------------------------------------
+
+
+def grid_abc_for(scenario) -> GridAbc:
+    """The scenario's :class:`GridAbc`: its ``estimator`` settings over its reach grid.
+
+    Raises :class:`systems.reach_surrogate.SurrogateCoverageError` for a person or grid the
+    surrogate's card does not cover (checked before the grid is computed) and ``ValueError``
+    for bad settings.
+    """
+    cfg = scenario.estimator
+    surrogate = load_surrogate(cfg.surrogate or None)
+    surrogate.card.check_person(scenario.human.height)
+    return GridAbc(
+        surrogate,
+        reach_grid(scenario),
+        durations=cfg.durations,
+        tolerance=cfg.tolerance,
+        window=cfg.window,
+        kernel=cfg.kernel,
+        fallback_quantile=cfg.fallback_quantile,
+        threads=cfg.threads or None,
+    )
+
+
+def prior_params(scenario) -> PriorParams:
+    """The scenario's prior settings (its ``estimator`` section and cube size)."""
+    est = scenario.estimator
+    return PriorParams(
+        weights=PriorWeights(*map(float, est.prior_weights)),
+        proximity_cov=float(est.proximity_cov),
+        gaze_window=float(est.gaze_window),
+        gaze_floor_angle=math.radians(float(est.gaze_floor_deg)),
+        object_size=float(scenario.scene.cube_size),
+    )
+
+
+def onset_params(scenario) -> OnsetParams:
+    """The onset detector as the estimator runs it: at the observation rate, default thresholds."""
+    return OnsetParams(rate=float(scenario.estimator.observation_rate_hz))
+
+
+def reach_tracker_for(scenario, abc: GridAbc | None = None) -> ReachTracker:
+    """The estimator's per-frame loop for the scenario (``abc``: its grid ABC, if made already)."""
+    return ReachTracker(abc if abc is not None else grid_abc_for(scenario), onset_params(scenario))
+
+
+def person_pose(scenario) -> np.ndarray:
+    """(x, y, yaw) of the person's base in the world: the proximity prior's ``human_pose``."""
+    h = scenario.human
+    return np.array([h.base_xy[0], h.base_xy[1], h.base_yaw], dtype=float)
+
+
+def table_half(scenario) -> np.ndarray:
+    """(2,) half extents of the table top, m: gaze hits beyond them are ignored."""
+    return np.asarray(scenario.scene.table_size, dtype=float) / 2
 
 
 # ---------------------------------------------------------------------------------------------

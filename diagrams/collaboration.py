@@ -363,8 +363,8 @@ def collaborate(builder: DiagramBuilder, handles: SceneHandles, scenario: Scenar
     Returns the agents' status ports, the controller, the person, the perception ports, the
     segmenter, the supervisor and (Intent) the inference handles.
     """
-    from diagrams.intent_evaluation import prior_params
-    from systems.abc_intent_estimator import AbcIntentEstimator, grid_abc_for
+    from diagrams.adapters import grid_abc_for, prior_params
+    from systems.abc_intent_estimator import AbcIntentEstimator
     from systems.anticipation_supervisor import AnticipationSupervisor, SupervisorParams
     from systems.prior_mixture import PriorMixture
 

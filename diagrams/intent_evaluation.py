@@ -43,12 +43,30 @@ from __future__ import annotations
 import csv
 import dataclasses as dc
 import math
+import multiprocessing
 import pathlib
 from collections.abc import Callable
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from diagrams import human_model
+from diagrams.adapters import person_pose, prior_params, reach_tracker_for, table_half
+from diagrams.layout import cube_layout, human_base_pose
+from diagrams.scenario import Scenario
+from systems.human_arm_generator import N_SAMPLES, SAMPLE_RATE, HumanArmCore
+from systems.human_reach import draw_reach
+from systems.perception import detect_objects, fixation_schedule, gaze_rays, observe_hand
+from systems.posterior import Posterior, cube_probabilities
+from systems.priors import (
+    gaze_prior,
+    grid_log_weights,
+    in_gaze_window,
+    make_mixture,
+    object_prior,
+    proximity_prior,
+)
+from systems.reach_tracker import TrackerState
 
 REST = 1.0  # s of rest at home before the onset
 FRACTIONS = tuple(sorted({round(0.1 * k, 2) for k in range(1, 11)} | {0.75}))
@@ -107,7 +125,7 @@ class ReachRecord:
     confidence: np.ndarray  # (m,)
     mocap: np.ndarray  # (90, 3) frames, NaN: dropout
     gaze: np.ndarray  # (90, 6) rays
-    onset_time: float  # s, the true onset (frame time base: frame k at k / 30 s)
+    onset_time: float  # s, the true onset (frame time base: frame k at k / rate s)
     duration: float  # s, the true reach duration
 
 
@@ -115,9 +133,6 @@ class _Simulator:
     """The person, the arm and the sensors for one scenario (reused across layouts)."""
 
     def __init__(self, scenario):
-        from diagrams.layout import human_base_pose
-        from systems.human_arm_generator import HumanArmCore
-
         self.scenario = scenario
         self.core = HumanArmCore(scenario.human.height)
         self.q_home = np.asarray(scenario.human.home_posture, dtype=float)
@@ -140,10 +155,6 @@ class _Simulator:
         return out @ self.R.T + self.p
 
     def reach(self, layout: int, seed: int, cubes_W: np.ndarray, target: int, config):
-        from systems.human_arm_generator import N_SAMPLES, SAMPLE_RATE
-        from systems.human_reach import draw_reach
-        from systems.perception import detect_objects, fixation_schedule, gaze_rays, observe_hand
-
         rng = np.random.default_rng([seed, _STREAM, target])
         aim_B = (cubes_W[target] - self.p) @ self.R
         person = draw_reach(rng, self.home_B, aim_B)
@@ -171,18 +182,6 @@ class _Simulator:
 
 
 # -------------------------------------------------------------------------- estimation
-
-
-def cube_probabilities(weights, cells, cubes, radius, map_cell=None) -> np.ndarray:
-    """Per-cube probabilities from cell weights (renormalised; see the module docstring)."""
-    from systems.abc_intent_estimator import ObjectProbabilities
-
-    probs = ObjectProbabilities.from_weights(weights, cells, cubes, radius).normalised()
-    if probs.sum() <= 0:
-        probs = np.zeros(len(cubes))
-        ref = cells[int(np.argmax(weights))] if map_cell is None else map_cell
-        probs[int(np.argmin(np.sum((cubes[:, :2] - ref[:2]) ** 2, axis=1)))] = 1.0
-    return probs
 
 
 def _softmax(lw: np.ndarray) -> np.ndarray:
@@ -233,38 +232,27 @@ def _one_hot(i: int, m: int) -> np.ndarray:
 
 
 class _Estimator:
-    """The grid ABC, the priors and the baselines, applied to recorded reaches."""
+    """The scenario's estimator loop (:class:`systems.reach_tracker.ReachTracker`, as the
+    simulation runs it), the priors and the baselines, applied to recorded reaches."""
 
     def __init__(self, scenario, config: EvaluationConfig):
-        from systems.abc_intent_estimator import grid_abc_for
-        from systems.reach_onset import OnsetParams, ReachOnsetDetector
-
         est = scenario.estimator
         self.config = config
-        self.rate = float(est.observation_rate_hz)
+        self.tracker = reach_tracker_for(scenario)
+        self.abc = self.tracker.abc
+        self.rate = self.tracker.rate
         self.radius = float(est.object_radius)
-        self.abc = grid_abc_for(scenario)
-        self.detector = ReachOnsetDetector(OnsetParams(rate=self.rate))
         self.cells = self.abc.cells
         self.prior_params = prior_params(scenario)
-        h = scenario.human
-        self.human_pose = np.array([h.base_xy[0], h.base_xy[1], h.base_yaw])
-        self.table_half = np.asarray(scenario.scene.table_size, dtype=float) / 2
+        self.human_pose = person_pose(scenario)
+        self.table_half = table_half(scenario)
         self.z = float(self.cells[0, 2])
 
     def priors(self, record: ReachRecord, frame: int) -> dict[str, np.ndarray | None]:
         """Log-weights over the cells of each prior at ``frame`` (None: no prior)."""
-        from systems.prior_mixture import (
-            gaze_prior,
-            grid_log_weights,
-            make_mixture,
-            object_prior,
-            proximity_prior,
-        )
-
         p = self.prior_params
-        n_window = int(math.ceil(p.gaze_window * self.rate - 1e-9))
-        rays = record.gaze[max(0, frame - n_window + 1) : frame + 1]
+        times = np.arange(len(record.gaze)) / self.rate
+        rays = record.gaze[in_gaze_window(times, frame / self.rate, p.gaze_window)]
         gaze = gaze_prior(
             rays[:, :3], rays[:, 3:], self.z, self.table_half, p.gaze_gain, p.gaze_floor_angle
         )
@@ -288,9 +276,20 @@ class _Estimator:
             None: None,
         }
 
+    def track(self, record: ReachRecord, frames) -> dict[int, TrackerState]:
+        """The tracker's state after each of ``frames`` (the mocap frames fed up to each)."""
+        wanted = set(frames)
+        states = self.tracker.run(record.mocap[: max(frames) + 1])
+        return {k: s for k, s in enumerate(states) if k in wanted}
+
+    def posteriors(self, record: ReachRecord, frames, prior="mixture") -> list[Posterior]:
+        """The posterior at each of ``frames`` with one prior (a :data:`PRIOR_OF` value)."""
+        states = self.track(record, frames)
+        return [self.tracker.posterior(states[f], self.priors(record, f)[prior]) for f in frames]
+
     def run(self, record: ReachRecord) -> dict[str, np.ndarray]:
         """Per method: ``(fractions, cubes)`` probabilities for one reach."""
-        abc, cfg = self.abc, self.config
+        cfg = self.config
         m = len(record.cubes)
         frames = [
             min(
@@ -299,36 +298,12 @@ class _Estimator:
             )
             for f in cfg.fractions
         ]
-        # Onset detection and the running sums, snapshotted at the fractions' frames.
-        state = self.detector.initial_state()
-        onset, snaps = None, {}
-        window = sums = cache = None
-        last = max(frames)
-        for k in range(last + 1):
-            point = record.mocap[k]
-            if onset is None:
-                state, found = self.detector.step(state, k, point)
-                if found is not None:
-                    onset = found
-                    cache = abc.make_cache(found.start)
-                    window, sums = abc.new_window()
-                    for j in range(found.frame, k + 1):
-                        window, sums = abc.step(cache, window, sums, record.mocap[j])
-            else:
-                window, sums = abc.step(cache, window, sums, point)
-            if k in frames and onset is not None:
-                snaps[k] = (sums, window)
+        states = self.track(record, frames)
         out = {name: np.zeros((len(frames), m)) for name in METHODS}
         for i, frame in enumerate(frames):
             priors = self.priors(record, frame)
             for name, prior in PRIOR_OF.items():
-                lw = priors[prior]
-                if prior is not None and lw is None:  # gaze without data: the uniform prior
-                    lw = None
-                if frame in snaps:
-                    post = abc.posterior(*snaps[frame], lw)
-                else:
-                    post = abc.prior_posterior(lw)
+                post = self.tracker.posterior(states[frame], priors[prior])
                 out[name][i] = cube_probabilities(
                     post.weights, self.cells, record.cubes, self.radius, post.map_target
                 )
@@ -346,20 +321,6 @@ class _Estimator:
                 m,
             )
         return out
-
-
-def prior_params(scenario):
-    """The scenario's prior settings (its ``estimator`` section) as :class:`PriorParams`."""
-    from systems.prior_mixture import PriorParams, PriorWeights
-
-    est = scenario.estimator
-    return PriorParams(
-        weights=PriorWeights(*map(float, est.prior_weights)),
-        proximity_cov=float(est.proximity_cov),
-        gaze_window=float(est.gaze_window),
-        gaze_floor_angle=math.radians(float(est.gaze_floor_deg)),
-        object_size=float(scenario.scene.cube_size),
-    )
 
 
 # ------------------------------------------------------------------------------ metrics
@@ -527,8 +488,6 @@ def simulate_layout(scenario, layout_index: int, config: EvaluationConfig) -> li
 
 
 def _layout_records(sim, scenario, layout_index, config):
-    from diagrams.layout import cube_layout
-
     seed = config.seed_offset + layout_index
     s = dc.replace(scenario, seed=seed)
     rows = cube_layout(s)
@@ -544,10 +503,6 @@ def _score_layout(job) -> tuple[int, dict[str, tuple[np.ndarray, np.ndarray, np.
     text, config, i = job
     key = text, config
     if _worker.get("key") != key:
-        from pydrake.common.yaml import yaml_load_typed
-
-        from diagrams.scenario import Scenario
-
         scenario = yaml_load_typed(schema=Scenario, data=text)
         _worker.update(key=key, sim=_Simulator(scenario), est=_Estimator(scenario, config))
     sim, est = _worker["sim"], _worker["est"]
@@ -573,13 +528,9 @@ def evaluate_intent(
 
     ``workers`` > 1 spreads the layouts over processes; the result does not depend on it.
     """
-    import multiprocessing
-
     config = config or EvaluationConfig()
     if config.layouts < 1:
         raise ValueError(f"layouts must be at least 1, got {config.layouts}")
-    from pydrake.common.yaml import yaml_dump_typed
-
     text = yaml_dump_typed(scenario)  # Drake's configs do not pickle; YAML does
     jobs = [(text, config, i) for i in range(config.layouts)]
     per_layout: dict[int, dict] = {}

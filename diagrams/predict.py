@@ -1,22 +1,23 @@
 """Reach-target probabilities for recorded data (``hrc predict``).
 
-Inputs are CSV files in the world frame of DESIGN.md (origin at the centre of the table top, z
+Inputs are CSV files in the simulation's world frame (origin at the centre of the table top, z
 up, +x from the person's end towards the robot's, metres and seconds):
 
-* ``reach.csv``: ``t,x,y,z`` hand positions at the estimator's rate (30 Hz; a missing frame is
-  a dropout) and an optional ``reach`` column telling several reaches apart (each reach is
-  estimated on its own). Each reach must start with the hand at rest inside the surrogate
-  card's start region.
+* ``reach.csv``: ``t,x,y,z`` hand positions at the estimator's rate
+  (``estimator.observation_rate_hz``, 30 Hz by default; a missing frame is a dropout) and an
+  optional ``reach`` column telling several reaches apart (each reach is estimated on its own).
+  Each reach must start with the hand at rest inside the surrogate card's start region.
 * ``cubes.csv``: ``name,x,y,z`` the candidate objects (cube centres).
 * ``gaze.csv`` (optional): ``t,ox,oy,oz,dx,dy,dz`` gaze rays (and ``reach`` when the trajectory
   has it).
 
 Rows with an empty or NaN value are allowed and skipped. Output ``probs.csv``: one row per
 observed (valid) frame: ``reach`` (if given), ``t``, then one column per cube (named as in
-``cubes.csv``), summing to 1. The estimator is the scenario's grid ABC (onset detection, cache,
-running sums, exactly as :class:`systems.abc_intent_estimator.AbcIntentEstimator`) with the
-scenario's prior mixture: proximity from the person's placement, gaze from the rays of the last
-``gaze_window`` s, objects from ``cubes.csv`` (confidence 1).
+``cubes.csv``), summing to 1. The estimator is the scenario's grid ABC run by the simulation's
+loop (:class:`systems.reach_tracker.ReachTracker`: onset detection, first inference, replay,
+running sums) with the scenario's prior mixture: proximity from the person's placement, gaze
+from the rays of the last ``gaze_window`` s (:func:`systems.priors.in_gaze_window`), objects
+from ``cubes.csv`` (confidence 1).
 """
 
 from __future__ import annotations
@@ -26,6 +27,11 @@ import math
 import pathlib
 
 import numpy as np
+
+from diagrams.adapters import person_pose, prior_params, reach_tracker_for, table_half
+from systems.posterior import Posterior, cube_probabilities
+from systems.priors import grid_log_weights, in_gaze_window, make_mixture
+from systems.reach_surrogate import SurrogateCoverageError
 
 
 class InputError(ValueError):
@@ -132,26 +138,54 @@ def _split_reaches(path, t, reach, lines):
     return groups
 
 
+class Predictor:
+    """The scenario's estimator loop (:class:`systems.reach_tracker.ReachTracker`, as the
+    simulation's :class:`systems.abc_intent_estimator.AbcIntentEstimator` runs it) and its
+    prior mixture, applied to recorded frames."""
+
+    def __init__(self, scenario):
+        self.tracker = reach_tracker_for(scenario)
+        self.abc = self.tracker.abc
+        self.rate = self.tracker.rate
+        self.params = prior_params(scenario)
+        self.pose = person_pose(scenario)
+        self.table_half = table_half(scenario)
+        self.radius = float(scenario.estimator.object_radius)
+        self.z = float(self.abc.cells[0, 2])
+
+    def prior_log_weights(self, rays, now: float, cubes_xyz) -> np.ndarray:
+        """The mixture's log-weights over the cells at ``now`` (s) from the gaze rays ``(g, 7)``
+        [t, ox, oy, oz, dx, dy, dz] (None: no gaze) and the cubes (confidence 1)."""
+        origins = directions = None
+        if rays is not None and len(rays):
+            recent = rays[in_gaze_window(rays[:, 0], now, self.params.gaze_window)]
+            if len(recent):
+                origins, directions = recent[:, 1:4], recent[:, 4:7]
+        mixture = make_mixture(
+            self.params, self.z, self.pose, origins, directions, cubes_xyz, None, self.table_half
+        )
+        return grid_log_weights(mixture, self.abc.cells)
+
+    def posteriors(self, frames, t0: float, rays, cubes_xyz, wanted=None) -> dict[int, Posterior]:
+        """Frame -> posterior for one reach's frames ``(T, 3)`` (NaN: no observation), frame
+        ``f`` at ``t0 + f / rate`` s; ``wanted``: the frames to report (None: all)."""
+        wanted = range(len(frames)) if wanted is None else set(wanted)
+        out = {}
+        for f, state in enumerate(self.tracker.run(frames)):
+            if f in wanted:
+                lw = self.prior_log_weights(rays, t0 + f / self.rate, cubes_xyz)
+                out[f] = self.tracker.posterior(state, lw)
+        return out
+
+
 def predict(scenario, trajectory, cubes_xyz, gaze=None, reach=None, gaze_reach=None,
             source="reach.csv"):  # fmt: skip
     """Per-frame cube probabilities ``(n, m)`` for valid trajectory rows ``(n, 4)`` [t,x,y,z].
 
     ``gaze``: ``(g, 7)`` rows [t, ox, oy, oz, dx, dy, dz]; ``reach``/``gaze_reach``: ids.
     """
-    from diagrams.intent_evaluation import cube_probabilities, prior_params
-    from systems.abc_intent_estimator import grid_abc_for
-    from systems.prior_mixture import grid_log_weights, make_mixture
-    from systems.reach_onset import OnsetParams, ReachOnsetDetector
-    from systems.reach_surrogate import SurrogateCoverageError
-
-    est = scenario.estimator
-    rate = float(est.observation_rate_hz)
-    abc = grid_abc_for(scenario)
-    params = prior_params(scenario)
-    h = scenario.human
-    pose = np.array([h.base_xy[0], h.base_xy[1], h.base_yaw])
-    table_half = np.asarray(scenario.scene.table_size, dtype=float) / 2
-    z = float(abc.cells[0, 2])
+    predictor = Predictor(scenario)
+    rate = predictor.rate
     t = trajectory[:, 0]
     out = np.zeros((len(trajectory), len(cubes_xyz)))
     lines = np.arange(len(t))
@@ -173,41 +207,14 @@ def predict(scenario, trajectory, cubes_xyz, gaze=None, reach=None, gaze_reach=N
         if gaze is not None:
             sel = np.ones(len(gaze), bool) if gaze_reach is None else gaze_reach == rid
             rays = gaze[sel]
-        detector = ReachOnsetDetector(OnsetParams(rate=rate))
-        state, onset, cache, window, sums = detector.initial_state(), None, None, None, None
-        row_of_frame = {int(f): int(i) for f, i in zip(k, idx, strict=True)}
-        for f in range(len(frames)):
-            point = frames[f]
-            if onset is None:
-                state, found = detector.step(state, f, point)
-                if found is not None:
-                    try:
-                        cache = abc.make_cache(found.start)
-                    except SurrogateCoverageError as e:
-                        raise InputError(f"{source}: reach {rid:g}: {e}") from None
-                    onset = found
-                    window, sums = abc.new_window()
-                    for j in range(found.frame, f + 1):
-                        window, sums = abc.step(cache, window, sums, frames[j])
-            else:
-                window, sums = abc.step(cache, window, sums, point)
-            if f not in row_of_frame:
-                continue
-            now = times[0] + f / rate
-            origins = directions = None
-            if rays is not None and len(rays):
-                recent = rays[
-                    (rays[:, 0] > now - params.gaze_window + 1e-9) & (rays[:, 0] <= now + 1e-9)
-                ]
-                if len(recent):
-                    origins, directions = recent[:, 1:4], recent[:, 4:7]
-            mixture = make_mixture(
-                params, z, pose, origins, directions, cubes_xyz, None, table_half
-            )
-            lw = grid_log_weights(mixture, abc.cells)
-            post = abc.posterior(sums, window, lw) if onset is not None else abc.prior_posterior(lw)
-            out[row_of_frame[f]] = cube_probabilities(
-                post.weights, abc.cells, cubes_xyz, float(est.object_radius), post.map_target
+        try:
+            posts = predictor.posteriors(frames, times[0], rays, cubes_xyz, wanted=k.tolist())
+        except SurrogateCoverageError as e:
+            raise InputError(f"{source}: reach {rid:g}: {e}") from None
+        for f, i in zip(k, idx, strict=True):
+            post = posts[int(f)]
+            out[i] = cube_probabilities(
+                post.weights, predictor.abc.cells, cubes_xyz, predictor.radius, post.map_target
             )
     return out
 

@@ -57,6 +57,8 @@ from pydrake.geometry import Box, Cylinder, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import EventStatus, LeafSystem
 
+from systems.abc_intent_estimator import STATUS_NAMES
+
 MAX_RATE = 10.0  # Hz: the most often the overlay draws
 DEFAULT_MAX_TILES = 500
 DEFAULT_MIN_TILE = 0.03  # m: the smallest tile edge tried
@@ -399,8 +401,6 @@ def add_intent_overlay(
     and before ``builder.Build()``; it records whenever the visualizer records.
     """
     from pydrake.systems.primitives import MatrixGain
-
-    from systems.abc_intent_estimator import STATUS_NAMES
 
     if STATUS_NAMES[0] != "reaching":
         raise RuntimeError("estimator_status[0] is no longer 'reaching'")

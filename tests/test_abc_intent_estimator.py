@@ -5,18 +5,13 @@ import pytest
 import torch
 from pydrake.systems.analysis import Simulator
 
+from diagrams.adapters import grid_abc_for
 from diagrams.scenario import load_scenario
-from systems.abc_intent_estimator import (
-    STATUS_NAMES,
-    AbcIntentEstimator,
-    GridAbc,
-    GridPrior,
-    ObjectProbabilities,
-    SurrogateGenerator,
-    abc_reject,
-    grid_abc_for,
-    windowed_mse,
-)
+from systems.abc_algorithm1 import GridPrior, SurrogateGenerator, abc_reject, windowed_mse
+from systems.abc_intent_estimator import STATUS_NAMES, AbcIntentEstimator
+from systems.grid_abc import GridAbc
+from systems.posterior import ObjectProbabilities
+from systems.reach_onset import minimum_jerk_shape
 from systems.reach_surrogate import SurrogateCoverageError
 
 
@@ -258,8 +253,6 @@ def test_a_scenarios_grid_abc_uses_its_settings_and_refuses_another_person(abc, 
 
 def human_like_reach(start, target, onset=0.5, duration=0.8, frames=75):
     """Hand samples at 30 Hz: rest, then a minimum-jerk reach to ``target``."""
-    from systems.reach_onset import minimum_jerk_shape
-
     t = np.arange(frames) / 30.0
     s = minimum_jerk_shape((t - onset) / duration)[:, None]
     return start + s * (np.asarray(target) - start)

@@ -352,7 +352,8 @@ def test_add_intent_overlay_wires_an_estimator_and_hides_the_heat_map_outside_a_
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from systems.abc_intent_estimator import AbcIntentEstimator, grid_abc_for
+    from diagrams.adapters import grid_abc_for
+    from systems.abc_intent_estimator import AbcIntentEstimator
 
     scenario = load_scenario(REPO / "scenarios/default.yaml")
     builder = DiagramBuilder()

@@ -6,11 +6,14 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
 
-from systems.prior_mixture import (
+from systems.abc_intent_estimator import AbcIntentEstimator
+from systems.grid_abc import GridAbc
+from systems.prior_mixture import PriorMixture
+from systems.priors import (
     GaussianMixture2D,
     MixturePrior,
-    PriorMixture,
     PriorParams,
     PriorWeights,
     gaze_hits,
@@ -322,10 +325,6 @@ def test_leaf_system_objects_and_dropouts(system):
 
 
 def test_prior_mixture_feeds_the_estimator_whose_posterior_before_an_onset_is_that_prior():
-    from pydrake.systems.framework import DiagramBuilder
-
-    from systems.abc_intent_estimator import AbcIntentEstimator, GridAbc
-
     abc = GridAbc()
     builder = DiagramBuilder()
     prior = builder.AddSystem(PriorMixture(abc.grid, PriorParams(), max_objects=16))

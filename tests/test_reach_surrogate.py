@@ -7,8 +7,9 @@ import pytest
 import torch
 from pydrake.math import RigidTransform, RollPitchYaw
 
+from diagrams.cli import main
 from diagrams.train_surrogate import TrainConfig, errors, settle_index, train_surrogate
-from systems.abc_intent_estimator import default_grid
+from systems.grid_abc import default_grid
 from systems.human_arm_generator import HumanArmCore, minimum_jerk
 from systems.reach_surrogate import (
     FoldedSurrogate,
@@ -161,8 +162,6 @@ def test_the_card_refuses_another_person_uncovered_cells_and_far_starts():
 def test_the_train_surrogate_command_writes_the_card_and_refuses_a_missing_dataset(
     tmp_path, capsys
 ):
-    from diagrams.cli import main
-
     data = tmp_path / "reaches.npz"
     synthetic_dataset(data, n=100)
     out = tmp_path / "model"

@@ -1,0 +1,487 @@
+"""The grid ABC core: one row per (duration, cell), a per-reach trajectory cache, running sums.
+
+The inference (Felip et al., real-time approximate Bayesian computation for reaching intent):
+
+* **Generator**: the neural surrogate (:mod:`systems.reach_surrogate`) of the human-arm
+  generator, obstacle-free (the dataset has no obstacles), conditioned on the hand start, the
+  target and the reference's duration (the nuisance).
+* **Similarity**: the windowed MSE over the last ``window`` valid observed points, time-aligned
+  from the reach onset (observation ``k`` frames after the onset is compared with sample ``k``
+  of a generated reach; past the 90th sample, with the last one, where generated reaches have
+  settled). NaN observations (mocap dropouts) are skipped and counted.
+* **Kernel**: ``"uniform"`` (accept/reject: a row is accepted when its windowed MSE is at most
+  ``tolerance**2``; the posterior is the prior restricted to the accepted set) or
+  ``"gaussian"`` (weights ``prior * exp(-MSE / (2 tolerance**2))``). When no row is within the
+  tolerance, the tolerance widens to the ``fallback_quantile`` of the rows' windowed RMS error,
+  and the posterior says so (``fallback``); it is never NaN.
+* **Grid** (:class:`GridAbc`): ``make_cache`` runs the surrogate once for every row from the
+  observed start (the "first inference") into a time-major cache; every later ``step`` adds the
+  new point's squared error to each row's running sum and removes the point leaving the window,
+  O(rows), in one compiled pass (numba); ``posterior`` normalises the kernel weights,
+  marginalised over the duration (a uniform prior over the durations).
+
+The defaults equal the scenario's (``diagrams.scenario.EstimatorConfig``: a Gaussian kernel of
+1 cm RMS over the last 10 points, five durations 0.6-1.2 s, the trained range). The early
+posterior is flat by design (the reach has said little yet).
+
+Units: metres, seconds; tolerances are RMS distances (m). Points are world-frame; the
+surrogate's base frame is handled inside.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import functools
+import math
+
+import numba
+import numpy as np
+import torch
+from pydrake.math import RigidTransform
+
+from systems.posterior import ObjectProbabilities, Posterior
+from systems.reach_grid import ReachGrid
+from systems.reach_surrogate import (
+    N_OUTPUTS,
+    N_SAMPLES,
+    ReachSurrogate,
+    SurrogateCoverageError,
+    load_surrogate,
+)
+
+KERNELS = ("uniform", "gaussian")
+DEFAULT_DURATIONS = (0.6, 0.75, 0.9, 1.05, 1.2)  # s: the nuisance values of the grid's rows
+DEFAULT_TOLERANCE = 0.01  # m: windowed RMS error of an accepted row (the kernel's scale)
+DEFAULT_WINDOW = 10  # observed points (1/3 s at 30 Hz)
+DEFAULT_KERNEL = "gaussian"
+DEFAULT_FALLBACK_QUANTILE = 0.01  # share of rows kept when none is within the tolerance
+DEFAULT_START_MARGIN = 0.02  # m a start may lie outside the card's start region
+DEFAULT_THREADS = 1  # torch threads of the first inference (about 3 ms, immune to a busy core)
+
+
+# --------------------------------------------------------------------------- kernels (numba)
+
+
+@numba.njit(cache=True, nogil=True)
+def _step_sums(traj, k_new, p_new, k_old, p_old, remove, sums_in, sums_out):  # pragma: no cover
+    """sums_out = sums_in + |traj[k_new] - p_new|^2 - remove * |traj[k_old] - p_old|^2."""
+    a, b, c = traj[k_new, 0], traj[k_new, 1], traj[k_new, 2]
+    x, y, z = p_new[0], p_new[1], p_new[2]
+    if remove:
+        a0, b0, c0 = traj[k_old, 0], traj[k_old, 1], traj[k_old, 2]
+        x0, y0, z0 = p_old[0], p_old[1], p_old[2]
+        for r in range(sums_in.shape[0]):
+            dx, dy, dz = a[r] - x, b[r] - y, c[r] - z
+            ex, ey, ez = a0[r] - x0, b0[r] - y0, c0[r] - z0
+            s = sums_in[r] + (dx * dx + dy * dy + dz * dz) - (ex * ex + ey * ey + ez * ez)
+            sums_out[r] = s if s > 0.0 else 0.0
+    else:
+        for r in range(sums_in.shape[0]):
+            dx, dy, dz = a[r] - x, b[r] - y, c[r] - z
+            sums_out[r] = sums_in[r] + (dx * dx + dy * dy + dz * dz)
+
+
+@numba.njit(cache=True, nogil=True)
+def _normalise(out):  # pragma: no cover
+    """Scales ``out`` to sum 1 (left as is when its sum is not positive); returns the sum."""
+    total = 0.0
+    for c in range(out.shape[0]):
+        total += out[c]
+    if total > 0.0:
+        inv = 1.0 / total
+        for c in range(out.shape[0]):
+            out[c] *= inv
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _uniform_weights(sums, threshold, prior_w, use_prior, n_dur, n_cells, out):  # pragma: no cover
+    """Accept rows with sum <= threshold; out = prior over accepted, marginalised, normalised.
+
+    Returns (accepted rows, total weight before normalisation).
+    """
+    for c in range(n_cells):
+        out[c] = 0.0
+    accepted = 0
+    for j in range(n_dur):
+        base = j * n_cells
+        for c in range(n_cells):
+            if sums[base + c] <= threshold:
+                accepted += 1
+                out[c] += prior_w[c] if use_prior else 1.0
+    total = _normalise(out)
+    return accepted, total
+
+
+@numba.njit(cache=True, nogil=True)
+def _count_within(sums, threshold, prior_w, use_prior, n_cells):  # pragma: no cover
+    """(rows with sum <= threshold and prior weight > 0, smallest such sum over all rows)."""
+    n = 0
+    best = np.inf
+    for r in range(sums.shape[0]):
+        if use_prior and prior_w[r % n_cells] <= 0.0:
+            continue
+        s = sums[r]
+        if s <= threshold:
+            n += 1
+        if s < best:
+            best = s
+    return n, best
+
+
+@numba.njit(cache=True, nogil=True)
+def _gaussian_weights(
+    sums, scale, offset, prior_w, use_prior, n_dur, n_cells, out
+):  # pragma: no cover
+    """out = prior * exp(-(sum - offset) * scale), marginalised and normalised; returns total."""
+    for c in range(n_cells):
+        out[c] = 0.0
+    for j in range(n_dur):
+        base = j * n_cells
+        for c in range(n_cells):
+            w = math.exp(-(sums[base + c] - offset) * scale)
+            out[c] += w * prior_w[c] if use_prior else w
+    total = _normalise(out)
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _any_within(sums, threshold, prior_w, use_prior, n_dur, n_cells):  # pragma: no cover
+    """Whether a row has sum <= threshold and prior weight > 0."""
+    for j in range(n_dur):
+        base = j * n_cells
+        for c in range(n_cells):
+            if sums[base + c] <= threshold and (prior_w[c] > 0.0 if use_prior else True):
+                return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _gaussian_weights_within(
+    sums, threshold, scale, prior_w, use_prior, n_dur, n_cells, out
+):  # pragma: no cover
+    """One pass: out = prior * exp(-sum * scale) marginalised and normalised, and the count of
+    rows within ``threshold`` (prior weight > 0). Returns (accepted, total).
+
+    When a row is accepted its exponent is at most 1/2, so rows past ``_GAUSSIAN_CUTOFF`` weigh
+    below e^-49 of it and are skipped without an ``exp``; with none accepted the caller falls
+    back to a quantile tolerance (and :func:`_gaussian_weights` with an offset), so then this
+    returns (0, 0.0) at once, after a pass without an ``exp`` (``out`` is left as it was).
+    """
+    if not _any_within(sums, threshold, prior_w, use_prior, n_dur, n_cells):
+        return 0, 0.0
+    for c in range(n_cells):
+        out[c] = 0.0
+    limit = _GAUSSIAN_CUTOFF / scale
+    accepted = 0
+    for j in range(n_dur):
+        base = j * n_cells
+        for c in range(n_cells):
+            s = sums[base + c]
+            if s > limit:
+                continue
+            prior = prior_w[c] if use_prior else 1.0
+            if prior <= 0.0:
+                continue
+            if s <= threshold:
+                accepted += 1
+            out[c] += prior * math.exp(-s * scale)
+    total = _normalise(out)
+    return accepted, total
+
+
+_GAUSSIAN_CUTOFF = 50.0  # kernel exponent beyond which a row's weight is taken as zero
+
+
+# ------------------------------------------------------------------------- per-reach data
+
+
+class TrajectoryCache:
+    """One reach's cached trajectories (immutable; copying returns the same object).
+
+    ``traj`` is ``(90, 3, rows)`` float32, world frame: sample ``k``, axis ``a`` of row
+    ``r = duration_index * n_cells + cell`` at ``traj[k, a, r]``. Held as abstract state by the
+    LeafSystem: pydrake deep-copies abstract state on every unrestricted update, and this
+    object's copy is free (it is never changed; a new reach gets a new cache).
+    """
+
+    __slots__ = ("start", "traj")
+
+    def __init__(self, start: np.ndarray, traj: np.ndarray):
+        self.start = np.asarray(start, dtype=float).copy()
+        self.start.setflags(write=False)
+        self.traj = traj
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
+
+    @property
+    def rows(self) -> int:
+        return self.traj.shape[2]
+
+
+# Layout of the per-reach window vector (float64): frames since onset, valid observations,
+# skipped (NaN) observations, then the ring of the last ``window`` valid points (k, x, y, z).
+_K, _N_OBS, _N_SKIPPED, _RING = 0, 1, 2, 3
+
+
+def window_vector_size(window: int) -> int:
+    return _RING + 4 * window
+
+
+# ------------------------------------------------------------------------------- GridAbc
+
+
+def default_grid(surrogate: ReachSurrogate) -> ReachGrid:
+    """The grid the surrogate's card was built for, placed as the card's person stood."""
+    card = surrogate.card
+    X = RigidTransform(np.asarray(card.data["person"]["placement_X_W_base"], dtype=float))
+    return ReachGrid(
+        spacing=card.spacing,
+        z=card.grasp_z,
+        origin=card.grid_origin,
+        mask=card.grid_mask,
+        X_W_base=X,
+        height=card.height,
+    )
+
+
+class GridAbc:
+    """Grid ABC with a per-reach trajectory cache and running window sums (plain, no Drake).
+
+    ``GridAbc()`` uses the shipped surrogate, the grid of its card and the scenario's defaults.
+    ``grid``: a :class:`systems.reach_grid.ReachGrid` (its person's height and cells must be
+    covered by the card unless ``require_coverage=False``, for benchmarks on other grids).
+    ``threads``: torch threads for the first inference (None: torch's current setting). On a
+    2-core machine, 2 threads take about 2 ms when the other core is free but 40 ms when another
+    process holds it (OpenMP threads spin at barriers); 1 thread takes about 3 ms either way.
+    Stateful use: ``start_reach(start)`` then ``observe(point)`` per frame. The pure pieces
+    (:meth:`make_cache`, :meth:`new_window`, :meth:`step`, :meth:`posterior`) let a LeafSystem
+    keep every changing value in its Context.
+    """
+
+    def __init__(
+        self,
+        surrogate: ReachSurrogate | None = None,
+        grid=None,
+        *,
+        durations=DEFAULT_DURATIONS,
+        tolerance: float = DEFAULT_TOLERANCE,
+        window: int = DEFAULT_WINDOW,
+        kernel: str = DEFAULT_KERNEL,
+        fallback_quantile: float = DEFAULT_FALLBACK_QUANTILE,
+        require_coverage: bool = True,
+        start_margin: float = DEFAULT_START_MARGIN,
+        threads: int | None = DEFAULT_THREADS,
+    ):
+        self.surrogate = surrogate or load_surrogate()
+        card = self.surrogate.card
+        self.grid = grid if grid is not None else default_grid(self.surrogate)
+        if kernel not in KERNELS:
+            raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+        if tolerance <= 0 or window < 1 or not 0 < fallback_quantile <= 1:
+            raise ValueError("need tolerance > 0, window >= 1 and 0 < fallback_quantile <= 1")
+        self.durations = np.atleast_1d(np.asarray(durations, dtype=float))
+        lo, hi = card.duration_range
+        if np.any(self.durations < lo - 1e-9) or np.any(self.durations > hi + 1e-9):
+            raise SurrogateCoverageError(
+                f"durations {self.durations.tolist()} s lie outside the trained range "
+                f"[{lo}, {hi}] s"
+            )
+        if require_coverage:
+            card.check_grid(self.grid.cells_base, self.grid.height)
+        self.require_coverage = require_coverage
+        self.tolerance = float(tolerance)
+        self.window = int(window)
+        self.kernel = kernel
+        self.fallback_quantile = float(fallback_quantile)
+        self.start_margin = float(start_margin)
+        self.threads = None if threads is None else int(threads)
+        self.cells = np.ascontiguousarray(self.grid.cells_world, dtype=float)
+        self.n_cells = len(self.cells)
+        self.n_durations = len(self.durations)
+        self.n_rows = self.n_cells * self.n_durations
+        self.folded = self.surrogate.folded(self.grid.X_W_base)
+        targets = np.tile(self.cells, (self.n_durations, 1))
+        self._prepared = self.folded.prepare(targets, np.repeat(self.durations, self.n_cells))
+        self._scratch = self.folded.buffers(self.n_rows)
+        self._out = None  # the stateful path's reusable cache buffer
+        self._cache: TrajectoryCache | None = None
+        self._window: np.ndarray | None = None
+        self._sums: np.ndarray | None = None
+        self._weights_w = np.empty(self.n_cells)
+        _warm_up()
+
+    # ---- the first inference
+
+    def check_start(self, start_xyz) -> np.ndarray:
+        """The start (world) if the card covers it (within ``start_margin``); else raises."""
+        start = np.asarray(start_xyz, dtype=float).reshape(3)
+        if not np.all(np.isfinite(start)):
+            raise ValueError(f"start must be finite, got {start}")
+        if self.require_coverage:
+            excess = self.surrogate.card.start_excess(self.folded.to_base(start))
+            if excess > self.start_margin:
+                c = self.surrogate.card
+                raise SurrogateCoverageError(
+                    f"start {np.round(start, 3)} (world) lies {excess * 100:.1f} cm outside the "
+                    f"start region the surrogate was trained on (base frame centre "
+                    f"{np.round(c.start_centre, 3)}, half widths {c.start_half_widths})"
+                )
+        return start
+
+    def make_cache(self, start_xyz, out: torch.Tensor | None = None) -> TrajectoryCache:
+        """The first inference: one surrogate trajectory per row from ``start_xyz`` (world)."""
+        start = self.check_start(start_xyz)
+        if out is None:
+            out = torch.empty(N_OUTPUTS, self.n_rows)
+        before = torch.get_num_threads()
+        if self.threads is not None and self.threads != before:
+            torch.set_num_threads(self.threads)  # cheap (0.3 us); restored below
+        try:
+            with torch.no_grad():
+                self.folded.run(self._prepared, start, out, self._scratch)
+        finally:
+            if torch.get_num_threads() != before:
+                torch.set_num_threads(before)
+        traj = out.numpy().reshape(N_SAMPLES, 3, self.n_rows)
+        return TrajectoryCache(start, traj)
+
+    def new_window(self) -> tuple[np.ndarray, np.ndarray]:
+        """(window vector, sums) of a reach before its first observation."""
+        return np.zeros(window_vector_size(self.window)), np.zeros(self.n_rows)
+
+    def start_reach(self, start_xyz) -> None:
+        """Fills the per-reach cache from the observed start (world) and resets the window."""
+        if self._out is None:
+            self._out = torch.empty(N_OUTPUTS, self.n_rows)
+        self._cache = self.make_cache(start_xyz, self._out)
+        self._window, self._sums = self.new_window()
+
+    # ---- later observations
+
+    def step(self, cache: TrajectoryCache, window: np.ndarray, sums: np.ndarray, point, out=None):
+        """One observation: returns the new (window vector, sums); the inputs are not changed.
+
+        A NaN point is skipped (counted; the sums returned are ``sums`` itself); the frame
+        count advances either way. ``out``: an array (not ``sums``) to write the new sums into
+        (None: a new one).
+        """
+        w = window.copy()
+        k = int(w[_K])
+        w[_K] = k + 1
+        p = np.asarray(point, dtype=float).reshape(3)
+        if not np.isfinite(p).all():
+            w[_N_SKIPPED] += 1
+            return w, sums
+        n_obs = int(w[_N_OBS])
+        slot = _RING + 4 * (n_obs % self.window)
+        idx = min(k, N_SAMPLES - 1)
+        if out is None:
+            out = np.empty_like(sums)
+        if n_obs >= self.window:
+            old = w[slot : slot + 4]
+            _step_sums(cache.traj, idx, p, int(old[0]), old[1:].copy(), True, sums, out)
+        else:
+            _step_sums(cache.traj, idx, p, 0, p, False, sums, out)
+        w[slot] = idx
+        w[slot + 1 : slot + 4] = p
+        w[_N_OBS] = n_obs + 1
+        return w, out
+
+    def observe(self, point_xyz, prior_log_weights=None) -> Posterior:
+        """Updates the window with one observed hand point (world); returns the posterior."""
+        if self._cache is None:
+            raise RuntimeError("observe() before start_reach(): no reach in progress")
+        self._window, self._sums = self.step(self._cache, self._window, self._sums, point_xyz)
+        return self.posterior(self._sums, self._window, prior_log_weights)
+
+    # ---- the posterior
+
+    def prior_weights(self, prior_log_weights) -> np.ndarray | None:
+        """Linear prior weights (max 1) from log-weights over the cells (None: uniform)."""
+        if prior_log_weights is None:
+            return None
+        lw = np.asarray(prior_log_weights, dtype=float).reshape(-1)
+        if len(lw) != self.n_cells:
+            raise ValueError(f"prior_log_weights has {len(lw)} entries, the grid {self.n_cells}")
+        top = lw.max()
+        if not np.isfinite(top):
+            raise ValueError("prior_log_weights: no cell has a finite log-weight")
+        return np.exp(lw - top)
+
+    def prior_posterior(self, prior_log_weights=None) -> Posterior:
+        """The posterior before any observation: the normalised prior."""
+        pw = self.prior_weights(prior_log_weights)
+        weights = np.full(self.n_cells, 1.0 / self.n_cells) if pw is None else pw / pw.sum()
+        return Posterior(self, weights, None, 0, self.n_rows, self.tolerance, False)
+
+    def posterior(self, sums, window, prior_log_weights=None) -> Posterior:
+        """Kernel weights from the running sums, marginalised over the durations."""
+        n_in = min(int(window[_N_OBS]), self.window)
+        frames, skipped = int(window[_K]), int(window[_N_SKIPPED])
+        if n_in == 0:
+            return dc.replace(
+                self.prior_posterior(prior_log_weights), frames=frames, skipped=skipped
+            )
+        pw = self.prior_weights(prior_log_weights)
+        use_prior = pw is not None
+        pw_arr = pw if use_prior else _EMPTY
+        eps = self.tolerance
+        threshold = eps * eps * n_in
+        out = np.empty(self.n_cells)
+        fallback = False
+        if self.kernel == "uniform":
+            accepted, total = _uniform_weights(
+                sums, threshold, pw_arr, use_prior, self.n_durations, self.n_cells, out
+            )
+            if accepted == 0 or total <= 0.0:
+                fallback = True
+                threshold = self._quantile_threshold(sums, pw)
+                eps = math.sqrt(threshold / n_in)
+                accepted, total = _uniform_weights(
+                    sums, threshold, pw_arr, use_prior, self.n_durations, self.n_cells, out
+                )
+        else:
+            scale = 1.0 / (2.0 * eps * eps * n_in)
+            accepted, total = _gaussian_weights_within(
+                sums, threshold, scale, pw_arr, use_prior, self.n_durations, self.n_cells, out
+            )
+            if accepted == 0 or total <= 0.0:
+                fallback = True
+                threshold = self._quantile_threshold(sums, pw)
+                eps = math.sqrt(threshold / n_in)
+                accepted, best = _count_within(sums, threshold, pw_arr, use_prior, self.n_cells)
+                scale = 1.0 / (2.0 * eps * eps * n_in)
+                _gaussian_weights(
+                    sums, scale, best, pw_arr, use_prior, self.n_durations, self.n_cells, out
+                )
+        return Posterior(self, out, sums, n_in, int(accepted), eps, fallback, frames, skipped)
+
+    def _quantile_threshold(self, sums, pw) -> float:
+        """The fallback quantile of the sums of the rows with a prior weight > 0."""
+        s = sums if pw is None or (pw > 0).all() else sums[np.tile(pw > 0, self.n_durations)]
+        return float(np.quantile(s, self.fallback_quantile))
+
+
+_EMPTY = np.zeros(0)
+
+
+@functools.cache
+def _warm_up() -> None:
+    """Compiles the numba kernels once (cached on disk), so no first call pays for it."""
+    traj = np.zeros((2, 3, 4), dtype=np.float32)
+    p = np.zeros(3)
+    s, out = np.zeros(4), np.zeros(4)
+    _step_sums(traj, 1, p, 0, p, True, s, out)
+    _step_sums(traj, 1, p, 0, p, False, s, out)
+    w = np.zeros(2)
+    for prior, use in ((_EMPTY, False), (np.ones(2), True)):
+        _uniform_weights(s, 1.0, prior, use, 2, 2, w)
+        _count_within(s, 1.0, prior, use, 2)
+        _gaussian_weights(s, 1.0, 0.0, prior, use, 2, 2, w)
+        _gaussian_weights_within(s, 1.0, 1.0, prior, use, 2, 2, w)
+    ObjectProbabilities.from_weights(w, np.zeros((2, 3)), np.zeros((1, 3)), 1.0)
