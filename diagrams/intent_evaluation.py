@@ -233,12 +233,13 @@ def _one_hot(i: int, m: int) -> np.ndarray:
 
 class _Estimator:
     """The scenario's estimator loop (:class:`systems.reach_tracker.ReachTracker`, as the
-    simulation runs it), the priors and the baselines, applied to recorded reaches."""
+    simulation runs it), the priors and the baselines, applied to recorded reaches (``abc``: the
+    scenario's grid ABC, if made already)."""
 
-    def __init__(self, scenario, config: EvaluationConfig):
+    def __init__(self, scenario, config: EvaluationConfig, abc=None):
         est = scenario.estimator
         self.config = config
-        self.tracker = reach_tracker_for(scenario)
+        self.tracker = reach_tracker_for(scenario, abc)
         self.abc = self.tracker.abc
         self.rate = self.tracker.rate
         self.radius = float(est.object_radius)

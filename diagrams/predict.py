@@ -141,10 +141,10 @@ def _split_reaches(path, t, reach, lines):
 class Predictor:
     """The scenario's estimator loop (:class:`systems.reach_tracker.ReachTracker`, as the
     simulation's :class:`systems.abc_intent_estimator.AbcIntentEstimator` runs it) and its
-    prior mixture, applied to recorded frames."""
+    prior mixture, applied to recorded frames (``abc``: the scenario's grid ABC, if made already)."""
 
-    def __init__(self, scenario):
-        self.tracker = reach_tracker_for(scenario)
+    def __init__(self, scenario, abc=None):
+        self.tracker = reach_tracker_for(scenario, abc)
         self.abc = self.tracker.abc
         self.rate = self.tracker.rate
         self.params = prior_params(scenario)

@@ -1,0 +1,91 @@
+"""The estimator's, the priors' and the onset detector's own defaults equal the scenario's."""
+
+import inspect
+import math
+
+import numpy as np
+import pytest
+
+from diagrams.adapters import (
+    grid_abc_for,
+    onset_params,
+    person_pose,
+    prior_params,
+    reach_tracker_for,
+    table_half,
+)
+from diagrams.scenario import Scenario
+from systems import rates
+from systems.abc_algorithm1 import abc_reject
+from systems.abc_intent_estimator import AbcIntentEstimator
+from systems.grid_abc import GridAbc
+from systems.posterior import DEFAULT_OBJECT_RADIUS
+from systems.prior_mixture import PriorMixture
+from systems.priors import PriorParams, PriorWeights
+from systems.reach_onset import OnsetParams
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return Scenario()
+
+
+@pytest.fixture(scope="module")
+def adapted(scenario):
+    return grid_abc_for(scenario)
+
+
+def default_of(fn, name):
+    return inspect.signature(fn).parameters[name].default
+
+
+def test_grid_abc_defaults_are_the_scenarios(scenario, adapted):
+    plain = GridAbc()
+    est = scenario.estimator
+    for abc in (plain, adapted):
+        assert abc.kernel == est.kernel == "gaussian"
+        assert abc.tolerance == est.tolerance == 0.01
+        assert abc.window == est.window == 10
+        assert abc.fallback_quantile == est.fallback_quantile
+        assert abc.durations.tolist() == list(est.durations)
+        assert abc.threads == est.threads == 1
+    assert plain.surrogate.card.data == adapted.surrogate.card.data
+    np.testing.assert_allclose(plain.cells, adapted.cells, atol=1e-12)  # the card's grid
+
+
+def test_a_scenarios_estimator_settings_reach_the_grid_abc():
+    s = Scenario()
+    s.estimator.kernel, s.estimator.tolerance, s.estimator.window = "uniform", 0.03, 7
+    s.estimator.durations, s.estimator.threads = [0.8, 1.0], 0
+    abc = grid_abc_for(s)
+    assert (abc.kernel, abc.tolerance, abc.window, abc.n_durations) == ("uniform", 0.03, 7, 2)
+    assert abc.threads is None  # 0: torch's own setting
+
+
+def test_prior_params_defaults_are_the_scenarios(scenario):
+    est = scenario.estimator
+    assert PriorParams() == prior_params(scenario)
+    assert PriorWeights().as_dict() == dict(
+        zip(("proximity", "gaze", "objects"), est.prior_weights, strict=True)
+    )
+    assert PriorParams().gaze_floor_angle == math.radians(est.gaze_floor_deg)
+    assert PriorParams().object_size == scenario.scene.cube_size
+
+
+def test_onset_and_rate_defaults_are_the_scenarios(scenario, adapted):
+    assert OnsetParams() == onset_params(scenario)
+    assert rates.OBSERVATION_RATE == scenario.estimator.observation_rate_hz
+    assert default_of(AbcIntentEstimator, "period") == rates.OBSERVATION_PERIOD
+    assert default_of(PriorMixture, "period") == rates.OBSERVATION_PERIOD
+    assert default_of(AbcIntentEstimator, "object_radius") == DEFAULT_OBJECT_RADIUS
+    assert DEFAULT_OBJECT_RADIUS == scenario.estimator.object_radius
+    assert default_of(abc_reject, "window") == scenario.estimator.window
+    assert default_of(abc_reject, "fallback_quantile") == scenario.estimator.fallback_quantile
+    tracker = reach_tracker_for(scenario, adapted)
+    assert tracker.abc is adapted and tracker.rate == scenario.estimator.observation_rate_hz
+
+
+def test_the_person_and_the_table_as_the_priors_read_them(scenario):
+    h = scenario.human
+    np.testing.assert_array_equal(person_pose(scenario), [*h.base_xy, h.base_yaw])
+    np.testing.assert_array_equal(table_half(scenario), np.asarray(scenario.scene.table_size) / 2)
