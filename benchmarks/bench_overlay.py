@@ -12,7 +12,9 @@ nothing here asserts on time.
 from __future__ import annotations
 
 import argparse
+import base64
 import dataclasses as dc
+import re
 import time
 from pathlib import Path
 
@@ -21,7 +23,9 @@ from pydrake.geometry import Meshcat, MeshcatParams
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
+from diagrams.scenario import load_scenario
 from systems.intent_overlay import IntentOverlay
+from systems.reach_grid import reach_grid
 
 REPO = Path(__file__).resolve().parents[1]
 CYCLE, REACH = 3.6, 1.8  # s
@@ -161,10 +165,7 @@ def record_overlay(cells, seconds: float = 20.0, html: str | Path | None = None)
 
 
 def _count_keys(html: str) -> int:
-    """Keyframes in the replay's animation message (0 if msgpack is missing)."""
-    import base64
-    import re
-
+    """Keyframes in the replay's animation message (-1 if msgpack is missing)."""
     try:
         import msgpack
     except ImportError:  # pragma: no cover
@@ -180,9 +181,6 @@ def _count_keys(html: str) -> int:
 
 
 def main() -> None:
-    from diagrams.scenario import load_scenario
-    from systems.reach_grid import reach_grid
-
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenario", default=str(REPO / "scenarios/default.yaml"))
     parser.add_argument("--seconds", type=float, default=20.0)

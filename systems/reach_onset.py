@@ -2,7 +2,7 @@
 
 One detector serves the intent estimator (time alignment of the observation with the cached
 trajectories, which start at the onset) and the phase segmenter. It works on hand positions at
-the observation rate (30 Hz), causally, one frame at a time; NaN frames (mocap dropouts) are
+the observation rate (30 Hz by default), causally, one frame at a time; NaN frames (mocap dropouts) are
 skipped.
 
 * Rest: the hand's speed over the last two frames stays below ``rest_speed`` for
@@ -28,6 +28,8 @@ import dataclasses as dc
 
 import numpy as np
 
+from systems.rates import OBSERVATION_RATE
+
 WAITING, ARMED, MOVING = 0, 1, 2
 _FIT_DURATIONS = np.linspace(0.4, 1.4, 11)  # s: the fit's movement durations
 _HISTORY = 16  # valid frames kept for speed and the back-dating fit
@@ -43,7 +45,7 @@ STATE_SIZE = 7 + 4 * _HISTORY
 class OnsetParams:
     """Thresholds of the detector (SI units)."""
 
-    rate: float = 30.0  # Hz, frames per second
+    rate: float = OBSERVATION_RATE  # Hz, frames per second
     rest_speed: float = 0.09  # m/s: below it (over two frames) the hand is at rest
     rest_frames: int = 2  # frames at rest that arm the detector
     detect_distance: float = 0.015  # m from the rest position

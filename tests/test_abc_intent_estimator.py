@@ -11,6 +11,7 @@ from systems.abc_algorithm1 import GridPrior, SurrogateGenerator, abc_reject, wi
 from systems.abc_intent_estimator import STATUS_NAMES, AbcIntentEstimator
 from systems.grid_abc import GridAbc
 from systems.posterior import ObjectProbabilities
+from systems.rates import OBSERVATION_RATE
 from systems.reach_onset import minimum_jerk_shape
 from systems.reach_surrogate import SurrogateCoverageError
 
@@ -210,7 +211,7 @@ def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):
 
 def test_abc_reject_with_a_plain_generator_and_its_fallback(abc):
     """Any callable generates; with nothing within epsilon it keeps the best quantile."""
-    t = np.arange(90) / 30.0
+    t = np.arange(90) / OBSERVATION_RATE
 
     def straight_line(rows):
         s = np.clip(t / 0.9, 0, 1)[None, :, None]
@@ -253,7 +254,7 @@ def test_a_scenarios_grid_abc_uses_its_settings_and_refuses_another_person(abc, 
 
 def human_like_reach(start, target, onset=0.5, duration=0.8, frames=75):
     """Hand samples at 30 Hz: rest, then a minimum-jerk reach to ``target``."""
-    t = np.arange(frames) / 30.0
+    t = np.arange(frames) / OBSERVATION_RATE
     s = minimum_jerk_shape((t - onset) / duration)[:, None]
     return start + s * (np.asarray(target) - start)
 
@@ -267,7 +268,7 @@ def run_estimator(estimator, context, hand, gate=None):
     for i, p in enumerate(hand):
         estimator.GetInputPort("hand_position").FixValue(context, p)
         estimator.GetInputPort("reach_gate").FixValue(context, [1.0 if gate is None else gate[i]])
-        simulator.AdvanceTo(i / 30.0 + 1e-6)
+        simulator.AdvanceTo(i / OBSERVATION_RATE + 1e-6)
         status = estimator.GetOutputPort("estimator_status").Eval(context).copy()
         out.append((status, estimator.GetOutputPort("posterior").Eval(context).copy()))
     return out
@@ -289,7 +290,7 @@ def test_estimator_detects_the_onset_and_finds_the_target_cube(estimator, abc, s
     reaching = np.array([s[STATUS_NAMES.index("reaching")] for s, _ in log])
     assert reaching[:15].sum() == 0 and reaching[-1] == 1.0
     onset_time = log[-1][0][STATUS_NAMES.index("onset_time")]
-    assert abs(onset_time - 0.5) <= 1.0 / 30.0
+    assert abs(onset_time - 0.5) <= 1.0 / OBSERVATION_RATE
     np.testing.assert_allclose(log[0][1], 1.0 / abc.n_cells)  # the prior before the onset
     probs = estimator.GetOutputPort("object_probabilities").Eval(context)
     assert probs[0] > 0.8 and probs[3] == 0.0
@@ -319,7 +320,7 @@ def test_two_contexts_and_reinitialisation_reproduce_a_run(estimator, abc, start
         for sim, ctx, hand in ((sims[0], ctx_a, hand_a), (sims[1], ctx_b, hand_b)):
             estimator.GetInputPort("hand_position").FixValue(ctx, hand[i])
             estimator.GetInputPort("reach_gate").FixValue(ctx, [1.0])
-            sim.AdvanceTo(i / 30.0 + 1e-6)
+            sim.AdvanceTo(i / OBSERVATION_RATE + 1e-6)
         np.testing.assert_array_equal(estimator.GetOutputPort("posterior").Eval(ctx_a), first[i][1])
         np.testing.assert_array_equal(estimator.GetOutputPort("posterior").Eval(ctx_b), other[i][1])
 

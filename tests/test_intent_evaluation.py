@@ -8,6 +8,7 @@ import pytest
 from diagrams import intent_evaluation as ie
 from diagrams.cli import main
 from diagrams.scenario import SCENARIOS_DIR, load_scenario
+from systems.rates import OBSERVATION_RATE
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +22,7 @@ def test_simulated_reaches_are_observed_through_perception(scenario):
     assert sorted(r.target for r in records) == list(range(16))
     for rec in records[:4]:
         assert 0.6 <= rec.duration <= 1.1
-        assert ie.REST <= rec.onset_time <= ie.REST + 1 / 30
+        assert ie.REST <= rec.onset_time <= ie.REST + 1 / OBSERVATION_RATE
         valid = np.all(np.isfinite(rec.mocap), axis=1)
         assert valid.mean() > 0.8 and np.isnan(rec.mocap[~valid]).all()
         # At rest before the onset, then the hand ends at the true cube (within its scatter).
@@ -30,7 +31,7 @@ def test_simulated_reaches_are_observed_through_perception(scenario):
         end = rec.mocap[valid][-1]
         assert np.linalg.norm(end[:2] - rec.cubes[rec.target, :2]) < 0.03
         # Gaze: on the box early, on the target cube during the reach.
-        k = int((rec.onset_time + 0.5 * rec.duration) * 30)
+        k = int((rec.onset_time + 0.5 * rec.duration) * OBSERVATION_RATE)
         o, d = rec.gaze[k, :3], rec.gaze[k, 3:]
         hit = o + (rec.cubes[rec.target, 2] - o[2]) / d[2] * d
         assert np.linalg.norm(hit[:2] - rec.cubes[rec.target, :2]) < 0.08
@@ -44,9 +45,11 @@ def test_velocity_baseline_follows_the_ray_and_nearest_hand_the_position():
     cubes = np.array([[0.0, 0.0, 0.02], [0.3, 0.0, 0.02], [0.3, 0.3, 0.02]])
     mocap = np.array([[0.0, 0.3, 0.1], [0.05, 0.25, 0.1], [0.1, 0.2, 0.1], [0.15, 0.15, 0.1]])
     assert ie.nearest_hand(mocap, 3, cubes) == 0
-    assert ie.velocity_ray(mocap, 3, cubes, 3, 30.0, 0.05) == 1
+    assert ie.velocity_ray(mocap, 3, cubes, 3, OBSERVATION_RATE, 0.05) == 1
     still = np.tile([0.25, 0.28, 0.1], (4, 1))
-    assert ie.velocity_ray(still, 3, cubes, 3, 30.0, 0.05) == 2  # too slow: nearest the hand
+    assert (
+        ie.velocity_ray(still, 3, cubes, 3, OBSERVATION_RATE, 0.05) == 2
+    )  # too slow: nearest the hand
 
 
 @pytest.mark.slow

@@ -18,10 +18,11 @@ from diagrams.predict import Predictor
 from diagrams.scenario import Scenario
 from systems.abc_intent_estimator import AbcIntentEstimator
 from systems.prior_mixture import PriorMixture
+from systems.rates import OBSERVATION_RATE
 from systems.reach_onset import minimum_jerk_shape
 
 FRAMES = 90
-RATE = 30.0
+RATE = OBSERVATION_RATE
 
 
 @pytest.fixture(scope="module")

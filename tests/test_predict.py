@@ -9,6 +9,7 @@ from diagrams import intent_evaluation as ie
 from diagrams.cli import main
 from diagrams.predict import InputError, read_numeric
 from diagrams.scenario import SCENARIOS_DIR, load_scenario
+from systems.rates import OBSERVATION_RATE
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +19,7 @@ def recorded(tmp_path_factory):
     config = ie.EvaluationConfig(layouts=1, seed_offset=777)
     records = ie.simulate_layout(scenario, 0, config)[:2]
     folder = tmp_path_factory.mktemp("recorded")
-    t = np.arange(90) / 30.0
+    t = np.arange(90) / OBSERVATION_RATE
     with (folder / "reach.csv").open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["t", "x", "y", "z", "reach"])

@@ -2,9 +2,10 @@
 
 import numpy as np
 
+from systems.rates import OBSERVATION_RATE
 from systems.reach_onset import ARMED, ReachOnsetDetector, minimum_jerk_shape
 
-RATE = 30.0
+RATE = OBSERVATION_RATE
 
 
 def synthetic_reaches(n, noise, seed=0):

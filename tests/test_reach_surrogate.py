@@ -10,7 +10,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from diagrams.cli import main
 from diagrams.train_surrogate import TrainConfig, errors, settle_index, train_surrogate
 from systems.grid_abc import default_grid
-from systems.human_arm_generator import HumanArmCore, minimum_jerk
+from systems.human_arm_generator import SAMPLE_RATE, HumanArmCore, minimum_jerk
 from systems.reach_surrogate import (
     FoldedSurrogate,
     ReachSurrogate,
@@ -50,7 +50,7 @@ def synthetic_dataset(path, n=300, seed=0):
     starts = centre + rng.uniform(-half, half, size=(n, 3))
     targets = cells[rng.integers(len(cells), size=n)]
     durations = rng.uniform(0.6, 1.2, n)
-    t = np.arange(90) / 30.0
+    t = np.arange(90) / SAMPLE_RATE
     traj = np.stack(
         [minimum_jerk(s, g, d, t)[0] for s, g, d in zip(starts, targets, durations, strict=True)]
     )
@@ -92,7 +92,7 @@ def test_training_writes_weights_loadable_with_weights_only_and_a_card(tmp_path)
 
 
 def test_errors_count_only_the_moving_part_as_moving():
-    t = np.arange(90) / 30.0
+    t = np.arange(90) / SAMPLE_RATE
     truth = minimum_jerk(np.zeros(3), [0.3, 0.0, 0.0], 0.9, t)[0][None]
     k = settle_index(truth)[0]
     assert 20 < k < 30  # settles within 1 cm of the end after about 0.8 s
