@@ -16,11 +16,13 @@ measures them on motion the estimator was not built from:
   onset (``lead`` ~ N(0.5, 0.1) s clipped to 0.3-1.0 s), then the target cube until the grasp
   closes (the end of the reach), each fixation with its bias and per-frame noise; cube
   detections with +-5 mm noise and a confidence, once per reach.
-* **Estimator**: the scenario's grid ABC (:class:`systems.abc_intent_estimator.GridAbc`), its
-  onset from :class:`systems.reach_onset.ReachOnsetDetector` on the mocap frames, exactly as
-  the LeafSystem does; before the onset is detected the posterior is the prior. Per-cube
-  probabilities: each cell's mass to the nearest detected cube within the object radius,
-  renormalised over the cubes (when no cube has mass: all on the cube nearest the MAP cell).
+* **Estimator**: the scenario's grid ABC (:class:`systems.grid_abc.GridAbc`) run on the mocap
+  frames by the simulation's own loop (:class:`systems.reach_tracker.ReachTracker`: onset,
+  first inference, replay, running sums), with the priors' gaze window of
+  :func:`systems.priors.in_gaze_window`; before the onset is detected the posterior is the
+  prior. Per-cube probabilities (:func:`systems.posterior.cube_probabilities`): each cell's
+  mass to the nearest detected cube within the object radius, renormalised over the cubes
+  (when no cube has mass: all on the cube nearest the MAP cell).
 * **Methods**: the ABC with each prior alone (``abc_proximity``, ``abc_gaze``,
   ``abc_objects``), with none (``abc_uniform``) and with the mixture (``abc_mixture``); the
   baselines ``nearest_hand`` (the cube nearest the hand now, in x-y), ``velocity_ray`` (the cube
@@ -562,7 +564,7 @@ def evaluate_intent(
 
 
 def checks(result: EvaluationResult) -> list[tuple[str, bool, str]]:
-    """The issue's acceptance figures: (name, passed, detail)."""
+    """The evaluation's acceptance figures: (name, passed, detail)."""
     v = result.value
     fractions = result.config.fractions
     lo, hi = SUMMARY_RANGE

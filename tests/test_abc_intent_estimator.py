@@ -202,8 +202,7 @@ def test_abc_reject_and_the_grid_agree_on_the_posterior_mean(start):
         observed, prior, generator, 0.015, n=250, budget=400_000, batch=20_000,
         window=abc.window, rng=0,
     )  # fmt: skip
-    # The human-like surrogate's reaches differ more from cell to cell than the straight ramp's
-    # did: 293 of the 400,000 seeded samples are within 1.5 cm here, so ask for 250.
+    # 293 of the 400,000 seeded samples are within 1.5 cm here, so ask for 250.
     assert not result.fallback and result.accepted == 250
     assert np.all(result.mse <= 0.015**2)
     assert np.linalg.norm(result.mean()[:3] - grid_post.mean) < 0.01
