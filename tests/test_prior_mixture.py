@@ -19,6 +19,7 @@ from systems.priors import (
     gaze_hits,
     gaze_prior,
     grid_log_weights,
+    in_gaze_window,
     make_mixture,
     object_prior,
     proximity_prior,
@@ -352,3 +353,13 @@ def test_prior_mixture_feeds_the_estimator_whose_posterior_before_an_onset_is_th
     lw = prior.GetOutputPort("prior_log_weights").Eval(prior.GetMyContextFromRoot(ctx))
     np.testing.assert_allclose(post, np.exp(lw - lw.max()) / np.exp(lw - lw.max()).sum(), rtol=1e-9)
     assert np.linalg.norm(abc.cells[np.argmax(post)][:2] - target[:2]) < 0.015
+
+
+def test_the_gaze_window_keeps_the_rays_of_the_last_window_seconds_up_to_now():
+    times = np.append(np.arange(12) / 30.0, np.nan)
+    keep = in_gaze_window(times, 10 / 30.0, 0.3)
+    assert np.flatnonzero(keep).tolist() == list(range(2, 11))  # 9 frames: 1/30 s .. 0.3 s old
+    assert np.flatnonzero(in_gaze_window(times, 10 / 30.0 + 1e-6, 0.3)).tolist() == list(
+        range(2, 11)
+    )
+    assert not in_gaze_window([0.5], 0.5 - 1e-6, 0.3).any()  # not from the future
