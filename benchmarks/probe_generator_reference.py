@@ -27,7 +27,7 @@ import numpy as np
 
 from diagrams import intent_evaluation as ie
 from diagrams.scenario import SCENARIOS_DIR, load_scenario
-from systems.abc_intent_estimator import TrajectoryCache
+from systems.grid_abc import TrajectoryCache
 
 
 def minimum_jerk_shape(x):
