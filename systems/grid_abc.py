@@ -200,9 +200,10 @@ class TrajectoryCache:
     """One reach's cached trajectories (immutable; copying returns the same object).
 
     ``traj`` is ``(90, 3, rows)`` float32, world frame: sample ``k``, axis ``a`` of row
-    ``r = duration_index * n_cells + cell`` at ``traj[k, a, r]``. Held as abstract state by the
-    LeafSystem: pydrake deep-copies abstract state on every unrestricted update, and this
-    object's copy is free (it is never changed; a new reach gets a new cache).
+    ``r = duration_index * n_cells + cell`` at ``traj[k, a, r]``. Held in the LeafSystem's
+    abstract state (inside a :class:`systems.reach_tracker.TrackerState`): pydrake deep-copies
+    abstract state on every unrestricted update, and this object's copy is free (it is never
+    changed; a new reach gets a new cache).
     """
 
     __slots__ = ("start", "traj")
@@ -257,10 +258,10 @@ class GridAbc:
     covered by the card unless ``require_coverage=False``, for benchmarks on other grids).
     ``threads``: torch threads for the first inference (None: torch's current setting). On a
     2-core machine, 2 threads take about 2 ms when the other core is free but 40 ms when another
-    process holds it (OpenMP threads spin at barriers); 1 thread takes about 3 ms either way.
-    Stateful use: ``start_reach(start)`` then ``observe(point)`` per frame. The pure pieces
-    (:meth:`make_cache`, :meth:`new_window`, :meth:`step`, :meth:`posterior`) let a LeafSystem
-    keep every changing value in its Context.
+    process holds it (OpenMP threads spin at barriers); 1 thread (the default) takes about 3 ms
+    either way. Stateful use: ``start_reach(start)`` then ``observe(point)`` per frame. The pure
+    pieces (:meth:`make_cache`, :meth:`new_window`, :meth:`step`, :meth:`posterior`) are what
+    :class:`systems.reach_tracker.ReachTracker` runs, keeping every changing value in its state.
     """
 
     def __init__(
