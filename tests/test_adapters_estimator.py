@@ -79,6 +79,8 @@ def test_onset_and_rate_defaults_are_the_scenarios(scenario, adapted):
     assert default_of(PriorMixture, "period") == rates.OBSERVATION_PERIOD
     assert default_of(AbcIntentEstimator, "object_radius") == DEFAULT_OBJECT_RADIUS
     assert DEFAULT_OBJECT_RADIUS == scenario.estimator.object_radius
+    for system in (AbcIntentEstimator, PriorMixture):
+        assert default_of(system, "max_objects") == scenario.scene.cube_count
     assert default_of(abc_reject, "window") == scenario.estimator.window
     assert default_of(abc_reject, "fallback_quantile") == scenario.estimator.fallback_quantile
     tracker = reach_tracker_for(scenario, adapted)
