@@ -30,11 +30,12 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from diagrams import adapters, human_side
+from diagrams.adapters import grid_abc_for, prior_params
 from diagrams.layout import robot_base_pose
 from diagrams.scenario import Hold, Intent, Scenario, Scripted, SoloHuman, SoloRobot, TurnTaking
 from diagrams.scene import SceneHandles, cube_poses_port
 from systems import packing_task
-from systems.abc_intent_estimator import AbcIntentEstimator, grid_abc_for
+from systems.abc_intent_estimator import AbcIntentEstimator
 from systems.anticipation_supervisor import AnticipationSupervisor
 from systems.prior_mixture import PriorMixture
 from systems.solo_robot_supervisor import SoloRobotSupervisor
@@ -305,7 +306,6 @@ def _add_inference(
 ) -> IntentHandles:
     """The prior mixture and the ABC estimator on the perception streams, the posterior to the
     supervisor."""
-    from diagrams.intent_evaluation import prior_params
 
     s = scenario.scene
     n = len(handles.cube_bodies)
