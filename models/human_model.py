@@ -130,9 +130,9 @@ MASS_FRACTIONS = {
 #: about (0.130, 0.260, 0.960) m in the base frame for the default height (world
 #: (-0.47, 0.26, 0.06) for the default placement), clear of the trunk box (front at base
 #: x = 0.101, |y| <= 0.144) and outside the cube region (near edge at world x = -0.36), so the
-#: robot working the region keeps its distance from the resting hand (DESIGN: >= 10 cm). Found
-#: by :func:`human_hand_ik` for that point from the earlier home (the hand over the table at
-#: base (0.250, 0.201, 1.026), now :data:`RELAXED_POSTURE`).
+#: robot working the region keeps at least 10 cm from the resting hand. Found by
+#: :func:`human_hand_ik` for that point from :data:`RELAXED_POSTURE` (the hand over the table at
+#: base (0.250, 0.201, 1.026)).
 HOME_POSTURE = (0.045, -0.016, -0.529, 0.159, 0.042, 1.627, 1.27, 0.008, -0.026)
 
 #: Secondary-task posture for the generator's nullspace pull and the IK's posture cost: the

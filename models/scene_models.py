@@ -25,7 +25,7 @@ DEFAULT_TABLE_HEIGHT = 0.90  # table top above the floor, m
 TABLE_THICKNESS = 0.04  # m
 DEFAULT_BOX_INNER = (0.26, 0.26, 0.10)  # inner x, y and depth of the open-top box, m
 BOX_WALL = 0.008  # wall and floor thickness, m
-DEFAULT_CUBE_SIZE = 0.045  # edge length, m (the facts' 4-5 cm range)
+DEFAULT_CUBE_SIZE = 0.045  # edge length, m (hand-sized cubes, 4-5 cm)
 DEFAULT_CUBE_MASS = 0.07  # kg (a 4.5 cm cube of ABS-like plastic, partly hollow)
 MAX_CUBES = 16
 

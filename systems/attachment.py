@@ -134,7 +134,7 @@ class SpatialForceAttachment(LeafSystem):
         holders: dict,
         cube_bodies: Sequence,
         capture_distance: float = 0.03,
-        time_step: float = 0.005,
+        time_step: float | None = None,
         max_frequency: float = 60.0,
         square_yaw: dict | None = None,
     ):
@@ -154,6 +154,10 @@ class SpatialForceAttachment(LeafSystem):
         self._capture_distance = capture_distance
         square = square_yaw or {}
         self._square = [square.get(n) for n in self._holder_names]
+        if time_step is None:
+            time_step = plant.time_step()
+        if not time_step > 0:
+            raise ValueError(f"the attachment needs a discrete plant step, got {time_step}")
         self._omega = min(max_frequency, 0.3 / time_step)
 
         self._poses = self.DeclareAbstractInputPort(

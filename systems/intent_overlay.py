@@ -397,8 +397,8 @@ def add_intent_overlay(
     ``map_target``, and ``estimator_status[0]`` "reaching" as ``posterior_valid``, so the heat
     map shows during reaches only) and the given output ports (``gaze_ray`` (6),
     ``hand_position`` (3, measured), ``chosen_cube`` (1), ``object_positions``
-    (3 max_objects)). For the lead's ``MakeCollaborationDiagram``: add it after the estimator
-    and before ``builder.Build()``; it records whenever the visualizer records.
+    (3 max_objects)). Add it after the estimator and before ``builder.Build()``; it records
+    whenever the visualizer records.
     """
     from pydrake.systems.primitives import MatrixGain
 
