@@ -29,6 +29,8 @@ import numpy as np
 import torch
 from pydrake.math import RigidTransform
 
+from models import SURROGATE_DIR
+
 N_SAMPLES = 90  # 3 s at 30 Hz (as systems.human_arm_generator)
 N_OUTPUTS = 3 * N_SAMPLES
 INPUT_NAMES = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_z", "duration")
@@ -36,8 +38,6 @@ HIDDEN = (32, 64)  # the paper's hidden sizes
 ACTIVATIONS = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "silu": torch.nn.SiLU}
 OUTPUT_STD_FLOOR = 1e-3  # m: the smallest output spread used for normalisation
 
-REPO_ROOT = pathlib.Path(__file__).resolve().parents[1]
-SURROGATE_DIR = REPO_ROOT / "models" / "surrogate"
 WEIGHTS_FILE = "surrogate.pt"
 CARD_FILE = "card.json"
 
