@@ -12,8 +12,9 @@ import sys
 import time
 from pathlib import Path
 
+from diagrams.errors import ScenarioError
 from diagrams.layout import LayoutError
-from diagrams.scenario import ScenarioError, load_scenario
+from diagrams.scenario import load_scenario
 
 
 def _simulate(args) -> int:

@@ -7,12 +7,13 @@ against the schema first, so every error names the file, the dotted field and th
 (``default.yaml: human.heigth: unknown field (did you mean 'height'?)``), then checks values
 (shapes, ranges, cube overlaps, reachability) with :func:`validate_scenario`.
 
-Frames (``DESIGN.md``): world origin at the centre of the table top, z up, +x from the human's
+Frames: world origin at the centre of the table top, z up, +x from the human's
 end towards the robot's end, +y to the human's left. Metres, seconds, radians.
 """
 
 import dataclasses as dc
 import difflib
+import json
 import math
 import typing
 from pathlib import Path
@@ -20,17 +21,16 @@ from pathlib import Path
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.multibody.plant import MultibodyPlantConfig
-from pydrake.systems.analysis import SimulatorConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
+from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
+from pydrake.systems.framework import DiagramBuilder
 
 from diagrams import human_model, ur5e_model
+from diagrams.errors import ScenarioError
 from diagrams.scene_models import DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
+from systems.rates import OBSERVATION_RATE
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
-
-
-class ScenarioError(ValueError):
-    """A scenario file or override that cannot be used; the message names file and field."""
 
 
 def _shape(*dims):
@@ -165,7 +165,7 @@ class EstimatorConfig:
     """The intent estimator (systems/abc_intent_estimator.py) and its priors."""
 
     # Rate of hand observations and estimator updates, Hz (the paper's 30 Hz).
-    observation_rate_hz: float = 30.0
+    observation_rate_hz: float = OBSERVATION_RATE
     # Surrogate folder (weights + card.json); empty: the shipped models/surrogate/.
     surrogate: str = ""
     # Durations of the generator reference of the grid's rows, s (the nuisance, marginalised;
@@ -175,12 +175,9 @@ class EstimatorConfig:
     )
     # Similarity defaults, chosen with the human-like surrogate on development seeds only
     # (``hrc evaluate-intent --seed-offset 0 --layouts 10``, 160 reaches; never the evaluation's
-    # 10,000+): a Gaussian kernel of 1 cm over the last 10 points. The earlier uniform 6 cm /
-    # 30 points accepted most cubes, so the object prior could not rank them. Motion with the
-    # object prior vs the velocity ray over 30-80 % observed (mixture's worst vs gaze alone):
-    # 1 cm/10 -2.1 points (-1.2), 1 cm/15 -2.0 (-1.2), 1.5 cm/10 -2.4 (0.0); sharper settings
-    # gain on motion alone but let motion override gaze early: 0.7 cm/10 -1.2 (-5.0),
-    # 1 cm/6 -0.4 (-3.7), uniform 2 cm/10 (-9.4), failing "mixture never > 2 points below gaze".
+    # 10,000+): a Gaussian kernel of 1 cm over the last 10 points. Sharper settings gain on
+    # motion alone but let motion override gaze early; wider ones accept most cubes, so the
+    # object prior cannot rank them.
     # RMS windowed error of an accepted row (the Gaussian kernel's scale), m.
     tolerance: float = 0.01
     # Observed points in the windowed MSE.
@@ -308,8 +305,8 @@ class VisualizationConfig:
 
 def _default_plant_config() -> MultibodyPlantConfig:
     # The plant steps at the human-arm generator's 120 Hz (the paper's rate); the generator's
-    # update falls just before each step (diagrams/human_side.py), so the arm tracks as at 5 ms
-    # steps, and the task takes about 30 % less compute.
+    # update falls just before each step (diagrams/human_side.py), so each step applies the
+    # command computed for it.
     return MultibodyPlantConfig(
         time_step=1.0 / 120.0,
         discrete_contact_approximation="sap",
@@ -333,7 +330,7 @@ class Scenario:
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     supervisor: SupervisorConfig = dc.field(default_factory=SupervisorConfig)
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
-    # Drake's plant settings: discrete SAP, 5 ms step by default.
+    # Drake's plant settings: discrete SAP at the arm generator's 120 Hz by default.
     plant_config: MultibodyPlantConfig = dc.field(default_factory=_default_plant_config)
     # Drake's simulator settings (target_realtime_rate 0: as fast as possible).
     simulator_config: SimulatorConfig = dc.field(default_factory=SimulatorConfig)
@@ -543,62 +540,102 @@ def load_scenario(
 
 # --------------------------------------------------------------------------- validation
 
+#: The estimator's similarity kernels (``estimator.kernel``).
+KERNELS = ("uniform", "gaussian")
+
 
 def _require(errors: list[str], ok: bool, field: str, message: str) -> None:
     if not ok:
         errors.append(f"{field}: {message}")
 
 
-def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reach: bool = True):
-    """Checks values the schema cannot: ranges, overlaps, reachability. Raises ScenarioError."""
+def _within(errors: list[str], field: str, value, lo, hi, unit: str = "") -> None:
+    """``lo <= value <= hi`` or an error naming ``field``."""
+    _require(errors, lo <= value <= hi, field, f"must be in [{lo}, {hi}]{unit}, got {value}")
+
+
+def _raise(errors: list[str], source: str) -> None:
+    if errors:
+        raise ScenarioError(f"{source}: " + f"\n{source}: ".join(errors))
+
+
+def uses_estimator(scenario: Scenario) -> bool:
+    """Whether the scenario's method runs the intent estimator (and so needs its surrogate)."""
+    return isinstance(scenario.supervisor.method, Intent)
+
+
+def validate_scenario(
+    scenario: Scenario,
+    source: str = "<scenario>",
+    check_reach: bool = True,
+    estimator: bool | None = None,
+):
+    """Checks values the schema cannot: every field's range, the cube layout, reachability, and
+    (``estimator``; None: when the method uses it) that the surrogate covers the scenario.
+
+    Raises :class:`ScenarioError`, one line per problem naming the field.
+    """
     from diagrams import layout  # local: layout imports this module
 
     errors: list[str] = []
-    s, h, r = scenario.scene, scenario.human, scenario.robot
+    _require(errors, scenario.seed >= 0, "seed", f"must be non-negative, got {scenario.seed}")
     _require(
         errors, scenario.duration > 0, "duration", f"must be positive, got {scenario.duration}"
     )
+    _validate_scene(scenario.scene, errors)
+    _validate_human(scenario, errors)
+    _validate_robot(scenario, errors)
+    _validate_safety(scenario.safety, errors)
+    _validate_estimator(scenario.estimator, errors)
+    _validate_supervisor(scenario.supervisor.method, scenario.scene.cube_count, errors)
     _require(
         errors,
-        0.0005 <= scenario.plant_config.time_step <= 0.02,
-        "plant_config.time_step",
-        f"must be in [0.0005, 0.02] s for this scene, got {scenario.plant_config.time_step}",
+        scenario.visualization.publish_period > 0,
+        "visualization.publish_period",
+        f"must be positive, got {scenario.visualization.publish_period}",
     )
+    _validate_drake_configs(scenario, errors)
+    s = scenario.scene
+    region = np.asarray(s.cube_region, dtype=float)
+    if len(region) < 3:
+        errors.append("scene.cube_region: needs at least 3 vertices")
+    elif not layout.is_convex_ccw(region):
+        errors.append("scene.cube_region: vertices must form a convex polygon, counter-clockwise")
+    half = np.asarray(s.table_size) / 2
+    if len(region) >= 3 and np.any(np.abs(region) > half + 1e-9):
+        errors.append(
+            f"scene.cube_region: vertices must lie on the table (|x|<={half[0]}, |y|<={half[1]})"
+        )
+    _raise(errors, source)
+    if uses_estimator(scenario) if estimator is None else estimator:
+        # Before the layout: a person the surrogate does not cover fails without a reach grid.
+        _validate_surrogate(scenario, errors)
+        _raise(errors, source)
+    if s.cubes:
+        layout.check_explicit_cubes(scenario, source)
+    else:
+        try:  # the seeded layout the diagram will use: inside the region and the reach grid
+            layout.cube_layout(scenario)
+        except layout.LayoutError as e:
+            raise ScenarioError(f"{source}: {e}") from None
+    if check_reach:
+        layout.check_reachability(scenario, source)
+
+
+def _validate_scene(s: SceneConfig, errors: list[str]) -> None:
     _require(
         errors,
         0.5 <= s.table_size[0] <= 3 and 0.5 <= s.table_size[1] <= 3,
         "scene.table_size",
         f"each side must be in [0.5, 3] m, got {s.table_size}",
     )
+    _within(errors, "scene.table_height", s.table_height, 0.6, 1.2, " m")
+    half = np.asarray(s.table_size) / 2
     _require(
         errors,
-        0.6 <= s.table_height <= 1.2,
-        "scene.table_height",
-        f"must be in [0.6, 1.2] m, got {s.table_height}",
-    )
-    _require(
-        errors,
-        1 <= s.cube_count <= MAX_CUBES,
-        "scene.cube_count",
-        f"must be in [1, {MAX_CUBES}], got {s.cube_count}",
-    )
-    _require(
-        errors,
-        0.03 <= s.cube_size <= 0.06,
-        "scene.cube_size",
-        f"must be in [0.03, 0.06] m (the gripper and hand hold 4-5 cm cubes), got {s.cube_size}",
-    )
-    _require(
-        errors,
-        0.01 <= s.cube_mass <= 1.0,
-        "scene.cube_mass",
-        f"must be in [0.01, 1] kg, got {s.cube_mass}",
-    )
-    _require(
-        errors,
-        0.0 <= s.min_edge_gap <= 0.3,
-        "scene.min_edge_gap",
-        f"must be in [0, 0.3] m, got {s.min_edge_gap}",
+        bool(np.all(np.abs(s.box_xy) <= half)),
+        "scene.box_xy",
+        f"the box's centre must lie on the table (|x|<={half[0]}, |y|<={half[1]}), got {s.box_xy}",
     )
     _require(
         errors,
@@ -606,8 +643,28 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
         "scene.box_inner_size",
         f"each entry must be in [0.1, 0.6] m, got {s.box_inner_size}",
     )
+    _within(errors, "scene.cube_count", s.cube_count, 1, MAX_CUBES)
     _require(
-        errors, 1.4 <= h.height <= 2.1, "human.height", f"must be in [1.4, 2.1] m, got {h.height}"
+        errors,
+        0.03 <= s.cube_size <= 0.06,
+        "scene.cube_size",
+        f"must be in [0.03, 0.06] m (the gripper and hand hold 4-5 cm cubes), got {s.cube_size}",
+    )
+    _within(errors, "scene.cube_mass", s.cube_mass, 0.01, 1.0, " kg")
+    _within(errors, "scene.min_edge_gap", s.min_edge_gap, 0.0, 0.3, " m")
+    _within(errors, "scene.box_clearance", s.box_clearance, 0.0, 0.3, " m")
+    _within(errors, "scene.box_zone_margin", s.box_zone_margin, 0.0, 5.0)
+    _within(errors, "scene.box_zone_height", s.box_zone_height, 0.0, 5.0)
+
+
+def _validate_human(scenario: Scenario, errors: list[str]) -> None:
+    h, half = scenario.human, np.asarray(scenario.scene.table_size) / 2
+    _within(errors, "human.height", h.height, 1.4, 2.1, " m")
+    _require(
+        errors,
+        bool(np.any(np.abs(h.base_xy) > half)),
+        "human.base_xy",
+        f"the person stands beside the table (|x|>{half[0]} or |y|>{half[1]}), got {h.base_xy}",
     )
     _require(
         errors,
@@ -615,22 +672,92 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
         "human.gaze_lead",
         f"must be [low, high] with 0 <= low <= high <= 3 s, got {h.gaze_lead}",
     )
-    for field, value, lo, hi in [
-        ("human.grasp_dwell", h.grasp_dwell, 0.0, 5.0),
-        ("human.release_dwell", h.release_dwell, 0.0, 5.0),
-        ("human.robot_clearance", h.robot_clearance, 0.0, 2.0),
-    ]:
-        _require(errors, lo <= value <= hi, field, f"must be in [{lo}, {hi}], got {value}")
+    _within(errors, "human.grasp_dwell", h.grasp_dwell, 0.0, 5.0)
+    _within(errors, "human.release_dwell", h.release_dwell, 0.0, 5.0)
+    _within(errors, "human.robot_clearance", h.robot_clearance, 0.0, 2.0)
     _require(
         errors, h.choice_scale > 0, "human.choice_scale", f"must be positive, got {h.choice_scale}"
     )
+    _check_posture(errors, "human.home_posture", h.home_posture, "human")
+
+
+def _validate_robot(scenario: Scenario, errors: list[str]) -> None:
+    r, half = scenario.robot, np.asarray(scenario.scene.table_size) / 2
     _require(
         errors,
-        scenario.estimator.observation_rate_hz > 0,
-        "estimator.observation_rate_hz",
-        "must be positive",
+        bool(np.all(np.abs(r.base_xyz[:2]) <= half)) and abs(r.base_xyz[2]) <= 0.5,
+        "robot.base_xyz",
+        f"the base must stand on the table (|x|<={half[0]}, |y|<={half[1]}, |z|<=0.5), "
+        f"got {r.base_xyz}",
     )
-    est = scenario.estimator
+    _check_posture(errors, "robot.home_posture", r.home_posture, "ur5e")
+    _within(errors, "robot.tcp_speed", r.tcp_speed, 0.05, 2.0)
+    _within(errors, "robot.tcp_acceleration", r.tcp_acceleration, 0.1, 20.0)
+    _within(errors, "robot.grasp_dwell", r.grasp_dwell, 0.0, 2.0)
+    _within(errors, "robot.release_dwell", r.release_dwell, 0.0, 2.0)
+    _within(errors, "robot.control_period", r.control_period, 0.001, 0.05)
+
+
+def _check_posture(errors: list[str], field: str, q, model: str) -> None:
+    names = human_model.HUMAN_JOINTS if model == "human" else ur5e_model.UR5E_JOINTS
+    lower, upper = joint_limits(model)
+    for i, (value, lo, hi) in enumerate(zip(q, lower, upper, strict=True)):
+        _require(
+            errors,
+            lo - 1e-9 <= value <= hi + 1e-9,
+            f"{field}[{i}]",
+            f"{names[i]} = {value} is outside its limits [{lo:.3f}, {hi:.3f}]",
+        )
+
+
+def _validate_safety(safety: SafetyConfig, errors: list[str]) -> None:
+    for f in dc.fields(SafetyConfig):
+        _within(errors, f"safety.{f.name}", getattr(safety, f.name), 0.0, 5.0)
+
+
+def _validate_estimator(est: EstimatorConfig, errors: list[str]) -> None:
+    """The estimator's settings on their own; :func:`_validate_surrogate` checks them against
+    the surrogate."""
+    _require(
+        errors,
+        est.observation_rate_hz > 0,
+        "estimator.observation_rate_hz",
+        f"must be positive, got {est.observation_rate_hz}",
+    )
+    _require(
+        errors,
+        len(est.durations) > 0 and all(d > 0 for d in est.durations),
+        "estimator.durations",
+        f"must be a non-empty list of positive durations (s), got {est.durations}",
+    )
+    _require(
+        errors, est.tolerance > 0, "estimator.tolerance", f"must be positive, got {est.tolerance}"
+    )
+    _require(errors, est.window >= 1, "estimator.window", f"must be at least 1, got {est.window}")
+    _require(
+        errors,
+        est.kernel in KERNELS,
+        "estimator.kernel",
+        f"must be one of {', '.join(KERNELS)}, got {est.kernel!r}",
+    )
+    _require(
+        errors,
+        0 < est.fallback_quantile <= 1,
+        "estimator.fallback_quantile",
+        f"must be in (0, 1], got {est.fallback_quantile}",
+    )
+    _require(
+        errors,
+        est.object_radius > 0,
+        "estimator.object_radius",
+        f"must be positive, got {est.object_radius}",
+    )
+    _require(
+        errors,
+        est.threads >= 0,
+        "estimator.threads",
+        f"must be non-negative (0: torch's default), got {est.threads}",
+    )
     _require(
         errors,
         all(w >= 0 for w in est.prior_weights) and sum(est.prior_weights) > 0,
@@ -643,99 +770,138 @@ def validate_scenario(scenario: Scenario, source: str = "<scenario>", check_reac
         ("estimator.gaze_floor_deg", est.gaze_floor_deg, 0.0, 20.0),
     ]:
         _require(errors, lo < value <= hi, field, f"must be in ({lo}, {hi}], got {value}")
-    _require(
-        errors,
-        scenario.visualization.publish_period > 0,
-        "visualization.publish_period",
-        "must be positive",
-    )
-    for field, q, names, model in [
-        ("human.home_posture", h.home_posture, human_model.HUMAN_JOINTS, "human"),
-        ("robot.home_posture", r.home_posture, ur5e_model.UR5E_JOINTS, "ur5e"),
-    ]:
-        lower, upper = joint_limits(model)
-        for i, (value, lo, hi) in enumerate(zip(q, lower, upper, strict=True)):
-            _require(
-                errors,
-                lo - 1e-9 <= value <= hi + 1e-9,
-                f"{field}[{i}]",
-                f"{names[i]} = {value} is outside its limits [{lo:.3f}, {hi:.3f}]",
-            )
-    for field, value, lo, hi in [
-        ("robot.tcp_speed", r.tcp_speed, 0.05, 2.0),
-        ("robot.tcp_acceleration", r.tcp_acceleration, 0.1, 20.0),
-        ("robot.grasp_dwell", r.grasp_dwell, 0.0, 2.0),
-        ("robot.release_dwell", r.release_dwell, 0.0, 2.0),
-        ("robot.control_period", r.control_period, 0.001, 0.05),
-    ]:
-        _require(errors, lo <= value <= hi, field, f"must be in [{lo}, {hi}], got {value}")
-    for name in ("reaction_time", "stopping_time", "intrusion", "uncertainty", "slowdown_band"):
-        value = getattr(scenario.safety, name)
-        _require(errors, 0.0 <= value <= 5.0, f"safety.{name}", f"must be in [0, 5], got {value}")
-    for field, value in [
-        ("safety.robot_speed", scenario.safety.robot_speed),
-        ("scene.box_zone_margin", s.box_zone_margin),
-        ("scene.box_zone_height", s.box_zone_height),
-    ]:
-        _require(errors, 0.0 <= value <= 5.0, field, f"must be in [0, 5], got {value}")
-    if isinstance(scenario.supervisor.method, SoloRobot):
+
+
+def _validate_supervisor(method, cube_count: int, errors: list[str]) -> None:
+    where = "supervisor.method"
+    if isinstance(method, SoloRobot | TurnTaking | Intent):
         _require(
             errors,
-            scenario.supervisor.method.max_attempts >= 1,
-            "supervisor.method.max_attempts",
-            f"must be at least 1, got {scenario.supervisor.method.max_attempts}",
+            method.max_attempts >= 1,
+            f"{where}.max_attempts",
+            f"must be at least 1, got {method.max_attempts}",
         )
-    if isinstance(scenario.supervisor.method, Scripted):
-        _validate_scripted(scenario.supervisor.method, s.cube_count, errors)
-    if isinstance(scenario.supervisor.method, TurnTaking | Intent):
-        _validate_task_method(scenario.supervisor.method, errors)
-    region = np.asarray(s.cube_region, dtype=float)
-    if len(region) < 3:
-        errors.append("scene.cube_region: needs at least 3 vertices")
-    elif not layout.is_convex_ccw(region):
-        errors.append("scene.cube_region: vertices must form a convex polygon, counter-clockwise")
-    half = np.asarray(s.table_size) / 2
-    if len(region) >= 3 and np.any(np.abs(region) > half + 1e-9):
-        errors.append(
-            f"scene.cube_region: vertices must lie on the table (|x|<={half[0]}, |y|<={half[1]})"
-        )
-    if errors:
-        raise ScenarioError(f"{source}: " + f"\n{source}: ".join(errors))
-    if s.cubes:
-        layout.check_explicit_cubes(scenario, source)
-    else:
-        try:  # the seeded layout the diagram will use: inside the region and the reach grid
-            layout.cube_layout(scenario)
-        except layout.LayoutError as e:
-            raise ScenarioError(f"{source}: {e}") from None
-    if check_reach:
-        layout.check_reachability(scenario, source)
-
-
-def _validate_task_method(method, errors: list[str]) -> None:
-    where = "supervisor.method"
-    _require(
-        errors,
-        method.max_attempts >= 1,
-        f"{where}.max_attempts",
-        f"must be at least 1, got {method.max_attempts}",
-    )
-    if not isinstance(method, Intent):
-        return
-    for field, value, lo, hi in [
-        ("threshold", method.threshold, 0.0, 1.0),
-        ("likely_threshold", method.likely_threshold, 0.0, 1.0),
-        ("conflict_distance", method.conflict_distance, 0.0, 0.5),
-        ("idle_patience", method.idle_patience, 0.0, 60.0),
-    ]:
+    if isinstance(method, TurnTaking | Intent):
+        _within(errors, f"{where}.idle_patience", method.idle_patience, 0.0, 60.0)
+    if isinstance(method, Intent):
+        _within(errors, f"{where}.threshold", method.threshold, 0.0, 1.0)
+        _within(errors, f"{where}.likely_threshold", method.likely_threshold, 0.0, 1.0)
+        _within(errors, f"{where}.conflict_distance", method.conflict_distance, 0.0, 0.5)
         _require(
-            errors, lo <= value <= hi, f"{where}.{field}", f"must be in [{lo}, {hi}], got {value}"
+            errors,
+            method.threshold <= method.likely_threshold,
+            f"{where}.threshold",
+            f"must not exceed likely_threshold ({method.likely_threshold}), got {method.threshold}",
         )
+    if isinstance(method, Scripted):
+        _validate_scripted(method, cube_count, errors)
+
+
+def _validate_drake_configs(scenario: Scenario, errors: list[str]) -> None:
+    """Drake's plant and simulator settings: numbers here (Drake aborts on some), names by Drake."""
+    p, sim = scenario.plant_config, scenario.simulator_config
+    _within(errors, "plant_config.time_step", p.time_step, 0.0005, 0.02, " s for this scene")
+    for name in ("penetration_allowance", "stiction_tolerance"):
+        value = getattr(p, name)
+        _require(errors, value > 0, f"plant_config.{name}", f"must be positive, got {value}")
     _require(
         errors,
-        method.threshold <= method.likely_threshold,
-        f"{where}.threshold",
-        f"must not exceed likely_threshold ({method.likely_threshold}), got {method.threshold}",
+        p.sap_near_rigid_threshold >= 0,
+        "plant_config.sap_near_rigid_threshold",
+        f"must be non-negative, got {p.sap_near_rigid_threshold}",
+    )
+    if not errors:
+        try:  # contact_model, discrete_contact_approximation, contact_surface_representation
+            AddMultibodyPlant(p, DiagramBuilder())
+        except RuntimeError as e:
+            errors.append(f"plant_config: {e}")
+    _require(
+        errors,
+        sim.integration_scheme in GetIntegrationSchemes(),
+        "simulator_config.integration_scheme",
+        f"must be one of {', '.join(GetIntegrationSchemes())}, got {sim.integration_scheme!r}",
+    )
+    for name in ("max_step_size", "accuracy"):
+        value = getattr(sim, name)
+        _require(errors, value > 0, f"simulator_config.{name}", f"must be positive, got {value}")
+    _require(
+        errors,
+        sim.target_realtime_rate >= 0,
+        "simulator_config.target_realtime_rate",
+        f"must be non-negative (0: as fast as possible), got {sim.target_realtime_rate}",
+    )
+    _require(
+        errors,
+        sim.start_time == 0,
+        "simulator_config.start_time",
+        f"must be 0 (a run's times count from its start), got {sim.start_time}",
+    )
+
+
+def _surrogate_card(folder: str):
+    """The card (``card.json``) of the surrogate in ``folder``, or the reason it has none."""
+    # torch comes with the card's module: imported only for scenarios that use the estimator.
+    from systems import reach_surrogate
+
+    path = Path(folder)
+    if not path.is_dir():
+        return f"{folder}: no such surrogate folder"
+    for name in (reach_surrogate.CARD_FILE, reach_surrogate.WEIGHTS_FILE):
+        if not (path / name).is_file():
+            return f"{folder} holds no {name} (a surrogate folder holds its weights and card)"
+    try:
+        card = reach_surrogate.SurrogateCard(
+            json.loads((path / reach_surrogate.CARD_FILE).read_text())
+        )
+        card.height, card.duration_range, card.grasp_z  # noqa: B018 (the fields validation reads)
+    except (ValueError, KeyError, TypeError) as e:
+        return f"{path / reach_surrogate.CARD_FILE} is not a surrogate card ({e!r})"
+    return card
+
+
+def _validate_surrogate(scenario: Scenario, errors: list[str]) -> None:
+    """The surrogate loads and covers the scenario: its person, grasp height, durations, window
+    and sample rate (cheap: the card, no weights)."""
+    from systems import reach_surrogate
+
+    est = scenario.estimator
+    folder = est.surrogate or str(reach_surrogate.SURROGATE_DIR)
+    card = _surrogate_card(str(Path(folder).resolve()))
+    if isinstance(card, str):
+        errors.append(f"estimator.surrogate: {card}")
+        return
+    try:
+        card.check_person(scenario.human.height)
+    except reach_surrogate.SurrogateCoverageError as e:
+        errors.append(f"human.height: {e}")
+    z = scenario.scene.table_height + scenario.scene.cube_size / 2
+    _require(
+        errors,
+        abs(z - card.grasp_z) <= 1e-3,
+        "scene.table_height",
+        f"the surrogate was trained for a grasp height of {card.grasp_z:.4f} m above the "
+        f"person's floor (table_height + cube_size / 2), not {z:.4f} m: generate a dataset and "
+        "train one for this scene (hrc dataset ..., hrc train-surrogate ...)",
+    )
+    lo, hi = card.duration_range
+    _require(
+        errors,
+        all(lo - 1e-9 <= d <= hi + 1e-9 for d in est.durations),
+        "estimator.durations",
+        f"must lie in the surrogate's trained range [{lo}, {hi}] s, got {est.durations}",
+    )
+    n = reach_surrogate.N_SAMPLES
+    _require(
+        errors,
+        est.window <= n,
+        "estimator.window",
+        f"must be an integer in [1, {n}] (the surrogate's samples per reach), got {est.window}",
+    )
+    _require(
+        errors,
+        abs(est.observation_rate_hz - OBSERVATION_RATE) <= 1e-9,
+        "estimator.observation_rate_hz",
+        f"must be the surrogate's sample rate, {OBSERVATION_RATE} Hz, got {est.observation_rate_hz}",
     )
 
 

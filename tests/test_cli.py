@@ -4,7 +4,10 @@ import base64
 import json
 import re
 
+import pytest
 from scripts import run_hrc
+
+from diagrams.cli import main
 
 
 def test_simulate_writes_an_offline_replay_and_a_summary(tmp_path):
@@ -49,3 +52,36 @@ def test_missing_scenario_file_exits_2():
     result = run_hrc("simulate", "scenarios/nope.yaml")
     assert result.returncode == 2
     assert "no such scenario file" in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ("estimator.kernel=boxcar", "estimator.kernel"),
+        ("estimator.tolerance=0", "estimator.tolerance"),
+        ("human.height=1.62", "human.height"),
+    ],
+)
+def test_bad_estimator_setting_of_the_intent_scenario_exits_2_in_one_line(override, field):
+    result = run_hrc("simulate", "scenarios/intent.yaml", "--set", override, "--quiet")
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("hrc: error: scenarios/intent.yaml: " + field + ": ")
+    assert "Traceback" not in result.stderr
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        ("estimator.durations=[0.3, 0.9]", "estimator.durations"),
+        ("estimator.window=500", "estimator.window"),
+        ("estimator.fallback_quantile=0", "estimator.fallback_quantile"),
+    ],
+)
+def test_bad_estimator_setting_exits_2_in_one_line_in_process(capsys, repo, override, field):
+    path = str(repo / "scenarios/intent.yaml")
+    assert main(["simulate", path, "--set", override, "--quiet"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"hrc: error: {path}: {field}: ")

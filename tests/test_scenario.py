@@ -3,6 +3,7 @@
 import pytest
 
 from diagrams.scenario import (
+    KERNELS,
     Hold,
     Intent,
     Scenario,
@@ -10,6 +11,7 @@ from diagrams.scenario import (
     Scripted,
     TurnTaking,
     load_scenario,
+    validate_scenario,
 )
 
 
@@ -169,3 +171,91 @@ def test_intent_thresholds_out_of_order_are_rejected(tmp_path):
     assert "supervisor.method.threshold: must not exceed likely_threshold (0.2), got 0.3" in message
     message = _error(tmp_path, "supervisor:\n  method: !TurnTaking {max_attempts: 0}\n")
     assert "supervisor.method.max_attempts: must be at least 1, got 0" in message
+
+
+# Bad estimator settings on the Intent scenario: one line naming the field, each.
+BAD_ESTIMATOR = [
+    ("estimator.kernel=boxcar", "estimator.kernel: must be one of uniform, gaussian"),
+    ("estimator.tolerance=0", "estimator.tolerance: must be positive"),
+    ("human.height=1.62", "human.height: the surrogate was trained for a person of height 1.690"),
+    ("estimator.durations=[]", "estimator.durations: must be a non-empty list"),
+    ("estimator.durations=[0.6, -0.9]", "estimator.durations: must be a non-empty list"),
+    ("estimator.durations=[0.5, 0.9]", "estimator.durations: must lie in the surrogate's trained"),
+    ("estimator.window=0", "estimator.window: must be at least 1"),
+    ("estimator.window=91", "estimator.window: must be an integer in [1, 90]"),
+    ("estimator.fallback_quantile=0", "estimator.fallback_quantile: must be in (0, 1]"),
+    ("estimator.fallback_quantile=1.5", "estimator.fallback_quantile: must be in (0, 1]"),
+    ("estimator.object_radius=0", "estimator.object_radius: must be positive"),
+    ("estimator.threads=-1", "estimator.threads: must be non-negative"),
+    ("estimator.prior_weights=[0, 0, 0]", "estimator.prior_weights: must be non-negative"),
+    ("estimator.observation_rate_hz=60", "estimator.observation_rate_hz: must be the surrogate's"),
+    ("estimator.surrogate=no/such/folder", "estimator.surrogate: "),
+    ("scene.table_height=0.8", "scene.table_height: the surrogate was trained for a grasp height"),
+]
+
+
+@pytest.mark.parametrize(("override", "expected"), BAD_ESTIMATOR)
+def test_bad_estimator_setting_is_one_line_naming_the_field(repo, override, expected):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(repo / "scenarios/intent.yaml", [override])
+    lines = str(info.value).splitlines()
+    assert len(lines) == 1, lines
+    assert expected in lines[0]
+
+
+def test_surrogate_coverage_is_checked_only_where_the_estimator_runs(repo):
+    # The person of the README's example packs alone (no estimator) ...
+    scenario = load_scenario(repo / "scenarios/solo_human.yaml", ["human.height=1.62"])
+    assert scenario.human.height == pytest.approx(1.62)
+    # ... but an offline estimator tool asks for the check explicitly.
+    with pytest.raises(ScenarioError, match="human.height: the surrogate was trained"):
+        validate_scenario(scenario, estimator=True)
+
+
+def test_surrogate_folder_without_weights_is_rejected(repo, tmp_path):
+    (tmp_path / "card.json").write_text((repo / "models/surrogate/card.json").read_text())
+    with pytest.raises(ScenarioError, match="estimator.surrogate: .* holds no surrogate.pt"):
+        load_scenario(repo / "scenarios/intent.yaml", [f"estimator.surrogate={tmp_path}"])
+    (tmp_path / "surrogate.pt").write_bytes(b"")
+    (tmp_path / "card.json").write_text("{}")
+    with pytest.raises(ScenarioError, match="estimator.surrogate: .* is not a surrogate card"):
+        load_scenario(repo / "scenarios/intent.yaml", [f"estimator.surrogate={tmp_path}"])
+
+
+def test_kernels_are_the_estimators():
+    from systems import abc_intent_estimator
+
+    assert KERNELS == abc_intent_estimator.KERNELS
+
+
+@pytest.mark.parametrize(
+    ("override", "expected"),
+    [
+        ("seed=-1", "seed: must be non-negative"),
+        ("scene.box_clearance=-0.1", "scene.box_clearance: must be in [0.0, 0.3] m"),
+        ("scene.box_xy=[2.0, 0.0]", "scene.box_xy: the box's centre must lie on the table"),
+        ("human.base_xy=[0.0, 0.0]", "human.base_xy: the person stands beside the table"),
+        ("robot.base_xyz=[0.3, 0.0, 1.0]", "robot.base_xyz: the base must stand on the table"),
+        ("safety.reaction_time=-1", "safety.reaction_time: must be in [0.0, 5.0]"),
+        ("visualization.publish_period=0", "visualization.publish_period: must be positive"),
+        ("supervisor.method=!TurnTaking {idle_patience: -1}", "method.idle_patience: must be in"),
+        ("plant_config.contact_model=pointy", "plant_config: Unknown contact_model: 'pointy'"),
+        ("plant_config.stiction_tolerance=0", "plant_config.stiction_tolerance: must be positive"),
+        ("simulator_config.integration_scheme=rk9", "simulator_config.integration_scheme: must"),
+        ("simulator_config.accuracy=0", "simulator_config.accuracy: must be positive"),
+        ("simulator_config.target_realtime_rate=-1", "target_realtime_rate: must be non-negative"),
+        ("simulator_config.start_time=1", "simulator_config.start_time: must be 0"),
+    ],
+)
+def test_bad_value_in_any_section_is_one_line_naming_the_field(override, expected):
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(None, [override])
+    lines = str(info.value).splitlines()
+    assert len(lines) == 1, lines
+    assert expected in lines[0]
+
+
+def test_scenario_error_is_the_errors_modules():
+    from diagrams import errors
+
+    assert ScenarioError is errors.ScenarioError
