@@ -161,6 +161,31 @@ class SafetyConfig:
 
 
 @dc.dataclass
+class PerceptionConfig:
+    """The robot's sensors of the person and the cubes (systems/perception.py), each sampled at
+    ``estimator.observation_rate_hz`` with seeded noise."""
+
+    # Mocap of the hand: per-axis Gaussian noise, m.
+    mocap_noise: float = 0.001
+    # Probability that a mocap dropout starts at a frame, and its mean length (geometric), frames.
+    dropout_rate: float = 0.02
+    dropout_mean_frames: float = 2.0
+    # Eye tracker: per-fixation bias, uniform in this range, deg, and per-frame noise, deg RMS.
+    gaze_bias_deg: list[float] = dc.field(default_factory=lambda: [2.0, 3.0], metadata=_shape(2))
+    gaze_noise_deg: float = 1.0
+    # Object detector: per-axis Gaussian noise of the cube centres, m, clipped to +-this, m (the
+    # paper's "+-5 mm precision"), and a detection confidence uniform in this range.
+    object_noise: float = 0.0025
+    object_clip: float = 0.005
+    object_confidence: list[float] = dc.field(
+        default_factory=lambda: [0.7, 1.0], metadata=_shape(2)
+    )
+    # Torso tracker (the proximity prior's "human pose"): per-axis noise, m, and yaw noise, deg.
+    torso_noise: float = 0.005
+    torso_yaw_noise_deg: float = 1.0
+
+
+@dc.dataclass
 class EstimatorConfig:
     """The intent estimator (systems/abc_intent_estimator.py) and its priors."""
 
@@ -327,6 +352,7 @@ class Scenario:
     human: HumanConfig = dc.field(default_factory=HumanConfig)
     robot: RobotConfig = dc.field(default_factory=RobotConfig)
     safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
+    perception: PerceptionConfig = dc.field(default_factory=PerceptionConfig)
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     supervisor: SupervisorConfig = dc.field(default_factory=SupervisorConfig)
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
@@ -586,6 +612,7 @@ def validate_scenario(
     _validate_human(scenario, errors)
     _validate_robot(scenario, errors)
     _validate_safety(scenario.safety, errors)
+    _validate_perception(scenario.perception, errors)
     _validate_estimator(scenario.estimator, errors)
     _validate_supervisor(scenario.supervisor.method, scenario.scene.cube_count, errors)
     _require(
@@ -713,6 +740,32 @@ def _check_posture(errors: list[str], field: str, q, model: str) -> None:
 def _validate_safety(safety: SafetyConfig, errors: list[str]) -> None:
     for f in dc.fields(SafetyConfig):
         _within(errors, f"safety.{f.name}", getattr(safety, f.name), 0.0, 5.0)
+
+
+def _validate_perception(p: PerceptionConfig, errors: list[str]) -> None:
+    for name in ("mocap_noise", "object_noise", "object_clip", "torso_noise"):
+        _within(errors, f"perception.{name}", getattr(p, name), 0.0, 0.1, " m")
+    _within(errors, "perception.dropout_rate", p.dropout_rate, 0.0, 1.0)
+    _require(
+        errors,
+        p.dropout_mean_frames >= 1,
+        "perception.dropout_mean_frames",
+        f"must be at least 1, got {p.dropout_mean_frames}",
+    )
+    for name in ("gaze_noise_deg", "torso_yaw_noise_deg"):
+        _within(errors, f"perception.{name}", getattr(p, name), 0.0, 30.0, " deg")
+    _require(
+        errors,
+        0.0 <= p.gaze_bias_deg[0] <= p.gaze_bias_deg[1] <= 30.0,
+        "perception.gaze_bias_deg",
+        f"must be [low, high] with 0 <= low <= high <= 30 deg, got {p.gaze_bias_deg}",
+    )
+    _require(
+        errors,
+        0.0 <= p.object_confidence[0] <= p.object_confidence[1] <= 1.0,
+        "perception.object_confidence",
+        f"must be [low, high] with 0 <= low <= high <= 1, got {p.object_confidence}",
+    )
 
 
 def _validate_estimator(est: EstimatorConfig, errors: list[str]) -> None:

@@ -22,20 +22,19 @@ rho_0 it is about Krep (rho_0 - rho), the paper's linear Krep (x - x_obj) law wi
 but it vanishes away from the obstacle instead of growing with the distance (which can run away).
 
 The reference. A fixed target (the paper's step, ``reference_kind="step"``) makes the hand
-fastest at t = 0, unlike a person (facts.md, "Measured here"). A plain minimum-jerk ramp
+fastest at t = 0, unlike a person. A plain minimum-jerk ramp
 (``"min_jerk"``, Flash & Hogan 1985) is bell-shaped but symmetric: its speed peaks at 50 % of
 the movement on a straight line. People's reach-to-grasp speed peaks earlier, at about 35-45 %,
-with a long slow approach, and the hand lifts on the way (facts.md, "Human motion"); a
+with a long slow approach, and the hand lifts on the way; a
 generator that peaks late reads a person's early speed peak and lift as a farther target. The
 default (``"human_like"``) is therefore a time-warped minimum jerk with a lift,
 
     s(tau) = MJ(tau^gamma),   x_des = start + s (target - start) + lift sin^2(pi s) z_base,
 
 with tau = t / duration, gamma = :data:`HUMAN_LIKE_GAMMA` = 0.8 (speed peak at 39 % of the
-duration, inside facts.md's 35-45 %) and lift = :data:`HUMAN_LIKE_LIFT` = 0.06 m (the middle of
-the lifts of facts.md's reaches). Both numbers come from facts.md and were checked on tuning
-seeds (500+) with ``benchmarks/probe_generator_reference.py``, never on the intent evaluation's
-seeds or against its motion model's parameters. Each reference is given with its velocity as the
+duration, inside 35-45 %) and lift = :data:`HUMAN_LIKE_LIFT` = 0.06 m (the middle of
+3-10 cm lifts of people's reaches). Both were checked on tuning seeds (500+), never on the intent
+evaluation's seeds or against its motion model's parameters. Each reference is given with its velocity as the
 feed-forward v_ff, so the PID only corrects the tracking residual. The duration is the nuisance
 parameter (see ``diagrams/dataset.py`` for its range).
 
@@ -67,17 +66,18 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from diagrams import human_model
+from systems.rates import OBSERVATION_RATE
 
-SAMPLE_RATE = 30.0  # Hz: the observations' rate
+SAMPLE_RATE = OBSERVATION_RATE  # Hz: a reach is sampled at the observations' rate
 HORIZON = 3.0  # s
-N_SAMPLES = 90  # 3 s at 30 Hz
+N_SAMPLES = round(HORIZON * SAMPLE_RATE)  # 90
 N_JOINTS = len(human_model.HUMAN_JOINTS)
 REFERENCES = ("human_like", "min_jerk", "step")
 DEFAULT_REFERENCE = "human_like"
 #: Time warp of the human-like reference: s = MJ(tau^0.8) peaks at 39 % of the duration
-#: (facts.md, "Human motion": reach-to-grasp speed peaks at about 35-45 %).
+#: (reach-to-grasp speed peaks at about 35-45 % of the movement).
 HUMAN_LIKE_GAMMA = 0.8
-#: Vertical lift of the human-like reference at mid-path, m (facts.md, "Human motion").
+#: Vertical lift of the human-like reference at mid-path, m.
 HUMAN_LIKE_LIFT = 0.06
 
 

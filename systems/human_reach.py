@@ -2,7 +2,7 @@
 
 The estimator's generator follows its own reference (by default a time-warped minimum jerk with a
 fixed 6 cm lift, :mod:`systems.human_arm_generator`); the simulated person does not. Its reference
-is a different, human-like motion family (facts.md, "Human motion"):
+is a different, human-like motion family:
 
 * **Timing**: the distance travelled along the path is ``L I_tau(a, b)`` (``L`` the path's
   length, ``tau = t / D``, ``I`` the regularised incomplete Beta function), so the hand's speed
@@ -190,12 +190,6 @@ class HumanReach:
             tx, ty, tz = dease * dx + dbow * lx, dease * dy + dbow * ly, dz + dlift
         norm = max(math.sqrt(tx * tx + ty * ty + tz * tz), 1e-12)
         return x, [tx / norm * speed, ty / norm * speed, tz / norm * speed]
-
-    def speed_peak_fraction(self) -> float:
-        """Where the reference's speed peaks, as a fraction of the duration (numerically)."""
-        t = np.linspace(0.0, self.duration, 1001)
-        _, v = self.reference(t)
-        return float(t[np.argmax(np.linalg.norm(v, axis=1))] / self.duration)
 
 
 def reach_duration(distance: float, params: HumanReachParams, noise: float = 0.0) -> float:

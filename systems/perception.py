@@ -1,14 +1,15 @@
 """What the robot's sensors report about the person and the cubes (plain core, seeded).
 
-A later issue wraps these as LeafSystems; here they are plain functions of a numpy Generator,
-vectorised over frames, so the same draws serve offline evaluation and simulation.
+Plain functions of a numpy Generator, vectorised over frames, so the same draws serve offline
+evaluation and simulation (:mod:`systems.perception_systems` wraps them as LeafSystems). The
+defaults are the scenario's (``perception`` section, ``diagrams/adapters.py``).
 
 * **Mocap** (:func:`observe_hand`): the hand at 30 Hz with isotropic Gaussian noise (1 mm per
   axis) and dropouts: a dropout starts at a frame with probability ``dropout_rate`` and lasts a
   geometric number of frames (mean ``dropout_mean_frames``); dropped frames are NaN rows.
 * **Gaze** (:func:`gaze_rays`): a ray from the eye towards the current fixation point, turned
   by a per-fixation bias (magnitude uniform in 2-3 degrees, direction uniform around the ray,
-  drawn once per fixation) plus per-frame noise (Gaussian, 1 degree RMS), facts.md. The
+  drawn once per fixation) plus per-frame noise (Gaussian, 1 degree RMS). The
   fixation schedule comes from :func:`fixation_schedule`: gaze fixates grasp and target points,
   never the moving hand, and leaves the cube for the box as the grasp closes (the caller gives
   those instants).
@@ -26,12 +27,14 @@ import math
 
 import numpy as np
 
+from systems.rates import OBSERVATION_RATE
+
 
 @dc.dataclass(frozen=True)
 class MocapParams:
     """Hand motion capture."""
 
-    rate: float = 30.0  # Hz
+    rate: float = OBSERVATION_RATE  # Hz
     noise: float = 0.001  # m, per-axis standard deviation
     dropout_rate: float = 0.02  # probability that a dropout starts at a frame
     dropout_mean_frames: float = 2.0  # mean dropout length, frames (geometric)

@@ -35,6 +35,7 @@ from systems.perception import (
     observe_hand,
     single_gaze_ray,
 )
+from systems.rates import OBSERVATION_RATE
 
 _MOCAP, _GAZE, _GAZE_BIAS, _OBJECTS, _TORSO = 11, 12, 13, 14, 15  # rng streams
 
@@ -119,7 +120,9 @@ def gaze_ray(seed: int, frame: int, eye, point, fixation_id: int, params: GazePa
 class GazeTracker(_Sampled):
     """The eye tracker (see module doc)."""
 
-    def __init__(self, seed: int = 0, rate: float = 30.0, params: GazeParams | None = None):
+    def __init__(
+        self, seed: int = 0, rate: float = OBSERVATION_RATE, params: GazeParams | None = None
+    ):
         super().__init__(rate, 0, 6)
         self._seed, self._params = int(seed), params or GazeParams()
         self._eye = self.DeclareVectorInputPort("eye", 3)
@@ -150,7 +153,11 @@ class ObjectDetector(_Sampled):
     """Object pose estimation of ``count`` cubes (see module doc)."""
 
     def __init__(
-        self, count: int, seed: int = 0, rate: float = 30.0, params: ObjectParams | None = None
+        self,
+        count: int,
+        seed: int = 0,
+        rate: float = OBSERVATION_RATE,
+        params: ObjectParams | None = None,
     ):
         super().__init__(rate, 0, 4 * int(count))
         self._seed, self._count, self._params = int(seed), int(count), params or ObjectParams()
@@ -174,7 +181,7 @@ class TorsoTracker(_Sampled):
     def __init__(
         self,
         seed: int = 0,
-        rate: float = 30.0,
+        rate: float = OBSERVATION_RATE,
         noise: float = 0.005,
         yaw_noise: float = math.radians(1.0),
     ):

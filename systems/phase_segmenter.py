@@ -29,6 +29,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.packing_task import GRASP, IDLE, PHASE_NAMES, REACH, RELEASE, RETREAT, TRANSPORT
+from systems.rates import OBSERVATION_RATE
 from systems.reach_onset import STATE_SIZE as ONSET_STATE_SIZE
 from systems.reach_onset import OnsetParams, ReachOnsetDetector
 
@@ -45,11 +46,13 @@ STATE_SIZE = _ONSET + ONSET_STATE_SIZE
 class SegmenterParams:
     """Thresholds of the segmenter (SI units)."""
 
-    rate: float = 30.0  # Hz
+    rate: float = OBSERVATION_RATE  # Hz
     speed_frames: int = 4  # the speed is taken over this many frames back
     slow_speed: float = 0.06  # m/s: below it a movement has ended
     grasp_height_tol: float = 0.05  # m above the grasp height
-    release_radius: float = 0.10  # m from the release point
+    # m from the release point: the person lets go in any of the box's slots, up to about 14 cm
+    # from its centre
+    release_radius: float = 0.17
     home_radius: float = 0.10  # m from home
     end_lead: float = 0.0  # s subtracted from the end detection time
 

@@ -1,6 +1,6 @@
 """Speed and separation monitoring in the spirit of ISO/TS 15066, with the measured hand speed.
 
-The protective separation distance (``facts.md``, "Safety")
+The protective separation distance (ISO/TS 15066)
 
     S_p = v_h (T_r + T_s) + v_r T_r + S_s + C + Z,    S_s = v_r T_s / 2,
 
@@ -50,37 +50,27 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems.frame_positions import frame_origin, origin_in_world
+from systems.rates import OBSERVATION_PERIOD
 from systems.task_logger import nearest_point_on_polyline
 
 
 @dc.dataclass(frozen=True)
 class SeparationParameters:
-    """The scenario's ``safety`` section in SI units (see :class:`diagrams.scenario.SafetyConfig`)."""
+    """The protective distance's terms, SI units (filled from a scenario's ``safety`` section by
+    ``diagrams/adapters.py``; these defaults are the scenario's)."""
 
-    reaction_time: float = 0.1  # T_r, s
-    stopping_time: float = 0.15  # T_s, s
-    intrusion: float = 0.05  # C, m
-    uncertainty: float = 0.03  # Z, m
-    slowdown_band: float = 0.10  # m
-    robot_speed: float = 1.0  # v_r, m/s
+    reaction_time: float = 0.05  # T_r, s
+    stopping_time: float = 0.06  # T_s, s
+    intrusion: float = 0.0  # C, m
+    uncertainty: float = 0.02  # Z, m
+    slowdown_band: float = 0.05  # m
+    robot_speed: float = 1.0  # v_r, m/s (the robot's default top TCP speed)
 
     def __post_init__(self):
         for field in dc.fields(self):
             value = getattr(self, field.name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"SeparationParameters.{field.name} must be >= 0, got {value}")
-
-    @classmethod
-    def from_config(cls, safety, tcp_speed: float) -> SeparationParameters:
-        """From a scenario's ``safety`` section; its ``robot_speed`` 0 means ``tcp_speed``."""
-        return cls(
-            reaction_time=safety.reaction_time,
-            stopping_time=safety.stopping_time,
-            intrusion=safety.intrusion,
-            uncertainty=safety.uncertainty,
-            slowdown_band=safety.slowdown_band,
-            robot_speed=safety.robot_speed if safety.robot_speed > 0 else tcp_speed,
-        )
 
 
 def protective_distance(hand_speed: float, p: SeparationParameters) -> float:
@@ -145,7 +135,7 @@ class SpeedSeparationMonitor(LeafSystem):
         robot_frames: Sequence,
         params: SeparationParameters = SeparationParameters(),  # noqa: B008 (frozen dataclass)
         period: float = 0.01,
-        measurement_period: float = 1.0 / 30.0,
+        measurement_period: float = OBSERVATION_PERIOD,
         speed_frames: int = 4,
     ):
         super().__init__()

@@ -1,15 +1,15 @@
 """The simulated person: which cube next, where the gaze goes, and the hand's reference.
 
 The person packs cubes into the shared box by its own seeded policy, reacting to what the robot
-does (its status and tool), and is *not* the estimator's model (``DESIGN.md``):
+does (its status and tool), and is *not* the estimator's model:
 
 * **Choice.** Idle at home, it picks a cube on the table with probability proportional to
   ``exp(-d / choice_scale)`` (``d`` the cube's horizontal distance from the hand's home; people
   take near cubes first), among the cubes it may take: not in the box, resting on the table, not
   held by the robot, not the robot's current reach target, and with the robot's tool farther than
-  ``robot_clearance`` (facts.md: it never commits to such a cube; it waits instead).
+  ``robot_clearance`` (it never commits to such a cube; it waits instead).
 * **Gaze and commitment.** It fixates the chosen cube for ``gaze_lead`` s (drawn per cube,
-  facts.md: about 0.5 s) with the hand still, and commits to it when the fixation starts.
+  about 0.5 s) with the hand still, and commits to it when the fixation starts.
 * **Motion.** Reach, transport and retreat each follow one seeded trial of
   :func:`systems.human_reach.draw_reach` (the human-like family): reach to the cube's centre,
   transport to a point above a free box slot (the slots nearest the person first; the robot
