@@ -22,17 +22,15 @@ import dataclasses as dc
 import numpy as np
 from pydrake.systems.primitives import MatrixGain, Multiplexer
 
-from diagrams import human_model, layout, scene_models
+from diagrams import adapters, human_model, layout, scene_models, ur5e_model
 from systems import packing_task
 from systems.frame_positions import FramePositions
-from systems.human_arm_generator import GeneratorParams, HumanArmCore, HumanArmGenerator
+from systems.human_arm_generator import HumanArmCore, HumanArmGenerator
 from systems.perception_systems import GazeTracker, MocapHand, ObjectDetector, TorsoTracker
 from systems.phase_segmenter import PhaseSegmenter, PhaseSegmenterCore, SegmenterParams
+from systems.safety_monitor import SpeedSeparationMonitor
 from systems.simulated_human import HumanBehaviour, SimulatedHuman, SimulatedHumanCore
 
-#: A transport ends this close to the box's centre at the release height: the person lets go
-#: in any of the box's slots, up to about 14 cm from the centre.
-RELEASE_RADIUS = 0.17
 #: Robot links (besides the tcp) whose origins repel the simulated person's hand.
 ROBOT_REPELLING_LINKS = ("wrist_1_link", "wrist_2_link", "wrist_3_link")
 #: The arm generator updates this long (s) before each of its periods ends, i.e. just before the
@@ -45,20 +43,6 @@ def home_hand_position(scenario) -> np.ndarray:
     core = HumanArmCore(scenario.human.height)
     p_B = core.hand_position(np.asarray(scenario.human.home_posture, dtype=float))
     return layout.human_base_pose(scenario).multiply(p_B)
-
-
-def behaviour_of(scenario) -> HumanBehaviour:
-    """The person's :class:`HumanBehaviour` from the scenario's ``human`` section."""
-    h = scenario.human
-    return HumanBehaviour(
-        gaze_lead=(float(h.gaze_lead[0]), float(h.gaze_lead[1])),
-        grasp_dwell=h.grasp_dwell,
-        release_dwell=h.release_dwell,
-        robot_clearance=h.robot_clearance,
-        choice_scale=h.choice_scale,
-        box_zone_margin=scenario.scene.box_zone_margin,
-        box_zone_height=scenario.scene.box_zone_height,
-    )
 
 
 def release_heights(scenario, box: packing_task.BoxRegion, behaviour: HumanBehaviour):
@@ -83,7 +67,7 @@ def release_heights(scenario, box: packing_task.BoxRegion, behaviour: HumanBehav
 def simulated_human_core(scenario) -> SimulatedHumanCore:
     """The person's decision core for ``scenario`` (seeded by the scenario's seed)."""
     box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
-    behaviour = behaviour_of(scenario)
+    behaviour = adapters.human_behaviour(scenario)
     return SimulatedHumanCore(
         home_hand_position(scenario),
         box,
@@ -125,12 +109,14 @@ def add_simulated_human(builder, handles, scenario, attachment, robot_status, cu
         "simulated_human",
         SimulatedHuman(simulated_human_core(scenario), scenario.robot.control_period),
     )
+    params = adapters.generator_params(scenario)
     generator = builder.AddNamedSystem(
         "human_arm_generator",
         HumanArmGenerator(
             scenario.human.height,
+            params,
             X_W_base=layout.human_base_pose(scenario),
-            offset=GeneratorParams().time_step - GENERATOR_LEAD,
+            offset=params.time_step - GENERATOR_LEAD,
         ),
     )
     builder.Connect(robot_status, human.GetInputPort("robot_status"))
@@ -205,15 +191,19 @@ def add_perception(builder, handles, scenario, human: SimulatedHuman | None, cub
         builder.Connect(mux.get_output_port(), system.get_input_port())
         return system.get_output_port()
 
-    mocap = builder.AddNamedSystem("mocap", MocapHand(seed))
+    mocap = builder.AddNamedSystem("mocap", MocapHand(seed, adapters.mocap_params(scenario)))
     builder.Connect(select([0, 1, 2], "hand_point"), mocap.GetInputPort("hand_position"))
     gaze = None
     if human is not None:
-        gaze = builder.AddNamedSystem("gaze_tracker", GazeTracker(seed, rate))
+        gaze = builder.AddNamedSystem(
+            "gaze_tracker", GazeTracker(seed, rate, adapters.gaze_params(scenario))
+        )
         builder.Connect(select([3, 4, 5], "eye_point"), gaze.GetInputPort("eye"))
         builder.Connect(human.GetOutputPort("fixation_point"), gaze.GetInputPort("fixation_point"))
         builder.Connect(human.GetOutputPort("fixation_id"), gaze.GetInputPort("fixation_id"))
-    torso = builder.AddNamedSystem("torso_tracker", TorsoTracker(seed, rate))
+    torso = builder.AddNamedSystem(
+        "torso_tracker", TorsoTracker(seed, rate, *adapters.torso_noise(scenario))
+    )
     builder.Connect(select([6, 7, 11], "torso_pose"), torso.GetInputPort("torso_pose"))
     n = len(handles.cube_bodies)
     cube_xyz = np.zeros((3 * n, 4 * n))
@@ -221,7 +211,9 @@ def add_perception(builder, handles, scenario, human: SimulatedHuman | None, cub
         cube_xyz[3 * i : 3 * i + 3, 4 * i : 4 * i + 3] = np.eye(3)
     positions = builder.AddNamedSystem("cube_positions", MatrixGain(cube_xyz))
     builder.Connect(cube_poses, positions.get_input_port())
-    detector = builder.AddNamedSystem("object_detector", ObjectDetector(n, seed, rate))
+    detector = builder.AddNamedSystem(
+        "object_detector", ObjectDetector(n, seed, rate, adapters.object_params(scenario))
+    )
     builder.Connect(positions.get_output_port(), detector.GetInputPort("object_positions"))
     return PerceptionPorts(
         mocap.GetOutputPort("hand_position_measured"),
@@ -234,18 +226,16 @@ def add_perception(builder, handles, scenario, human: SimulatedHuman | None, cub
 
 def release_point(scenario) -> np.ndarray:
     """Where transports end, for the segmenter: the box's centre at the height a cube is let go
-    in the bottom layer (its slots lie within :data:`RELEASE_RADIUS` of it)."""
+    in the bottom layer (its slots lie within the segmenter's ``release_radius`` of it)."""
     s = scenario.scene
-    z = scene_models.BOX_WALL + s.cube_size / 2 + HumanBehaviour().drop_height
+    z = scene_models.BOX_WALL + s.cube_size / 2 + adapters.human_behaviour(scenario).drop_height
     return np.array([s.box_xy[0], s.box_xy[1], z])
 
 
 def segmenter_for(scenario, params: SegmenterParams | None = None) -> PhaseSegmenterCore:
     """The phase segmenter of ``scenario``'s person: home hand point, the box's release point,
     grasp height (the cube centre's)."""
-    p = params or SegmenterParams(
-        rate=scenario.estimator.observation_rate_hz, release_radius=RELEASE_RADIUS
-    )
+    p = params or adapters.segmenter_params(scenario)
     return PhaseSegmenterCore(
         home_hand_position(scenario), release_point(scenario), scenario.scene.cube_size / 2, p
     )
@@ -261,18 +251,14 @@ def add_segmenter(builder, scenario, hand_position) -> PhaseSegmenter:
 def add_safety(builder, handles, scenario, controller, hand_position):
     """Speed and separation monitoring on the mocap stream ``hand_position``: its speed scale
     drives the robot's controller (the same rule in every method with a robot)."""
-    from diagrams import ur5e_model
-    from systems.safety_monitor import SeparationParameters, SpeedSeparationMonitor
-
     plant = handles.plant
     frames = [plant.GetFrameByName(name, handles.ur5e) for name in ur5e_model.UR5E_LINKS]
     frames.append(plant.GetFrameByName("tcp", handles.gripper))
-    params = SeparationParameters.from_config(scenario.safety, scenario.robot.tcp_speed)
     monitor = builder.AddNamedSystem(
         "safety_monitor",
         SpeedSeparationMonitor(
             frames,
-            params,
+            adapters.separation_parameters(scenario),
             period=scenario.robot.control_period,
             measurement_period=1.0 / scenario.estimator.observation_rate_hz,
         ),

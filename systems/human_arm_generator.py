@@ -22,21 +22,21 @@ rho_0 it is about Krep (rho_0 - rho), the paper's linear Krep (x - x_obj) law wi
 but it vanishes away from the obstacle instead of growing with the distance (which can run away).
 
 The reference. A fixed target (the paper's step, ``reference_kind="step"``) makes the hand
-fastest at t = 0, unlike a person. A plain minimum-jerk ramp
-(``"min_jerk"``, Flash & Hogan 1985) is bell-shaped but symmetric: its speed peaks at 50 % of
-the movement on a straight line. People's reach-to-grasp speed peaks earlier, at about 35-45 %,
-with a long slow approach, and the hand lifts on the way; a
-generator that peaks late reads a person's early speed peak and lift as a farther target. The
-default (``"human_like"``) is therefore a time-warped minimum jerk with a lift,
+fastest at t = 0, unlike a person. A plain minimum-jerk ramp (``"min_jerk"``, Flash & Hogan
+1985) is bell-shaped but symmetric: its speed peaks at 50 % of the movement on a straight line.
+People's reach-to-grasp speed peaks earlier, at about 35-45 %, with a long slow approach, and
+the hand lifts on the way; a generator that peaks late reads a person's early speed peak and
+lift as a farther target. The default (``"human_like"``) is therefore a time-warped minimum jerk
+with a lift,
 
     s(tau) = MJ(tau^gamma),   x_des = start + s (target - start) + lift sin^2(pi s) z_base,
 
 with tau = t / duration, gamma = :data:`HUMAN_LIKE_GAMMA` = 0.8 (speed peak at 39 % of the
-duration, inside 35-45 %) and lift = :data:`HUMAN_LIKE_LIFT` = 0.06 m (the middle of
-3-10 cm lifts of people's reaches). Both were checked on tuning seeds (500+), never on the intent
-evaluation's seeds or against its motion model's parameters. Each reference is given with its velocity as the
-feed-forward v_ff, so the PID only corrects the tracking residual. The duration is the nuisance
-parameter (see ``diagrams/dataset.py`` for its range).
+duration, inside 35-45 %) and lift = :data:`HUMAN_LIKE_LIFT` = 0.06 m (the middle of the 3-10 cm
+lifts of people's reaches). Both were checked on tuning seeds (500+), never on the intent
+evaluation's seeds or against its motion model's parameters. Each reference is given with its
+velocity as the feed-forward v_ff, so the PID only corrects the tracking residual. The duration
+is the nuisance parameter (see ``diagrams/dataset.py`` for its range).
 
 One reach: 3 s at 30 Hz = a (90, 3) hand trajectory; sample k is the hand at t = k / 30 s,
 sample 0 the start.

@@ -2,6 +2,7 @@
 approach speed, and the LeafSystem on a fixed-input Context fed 30 Hz measurements (velocity,
 dropouts, a still hand, no hand yet)."""
 
+import dataclasses as dc
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
 from pydrake.systems.analysis import Simulator
 
-from diagrams.scenario import SafetyConfig
+from systems.rates import OBSERVATION_PERIOD
 from systems.safety_monitor import (
     SeparationParameters,
     SpeedSeparationMonitor,
@@ -21,16 +22,18 @@ from systems.safety_monitor import (
     speed_scale,
 )
 
-P = SeparationParameters()  # T_r 0.1, T_s 0.15, C 0.05, Z 0.03, band 0.10, v_r 1.0
+P = SeparationParameters(
+    reaction_time=0.1, stopping_time=0.15, intrusion=0.05, uncertainty=0.03, slowdown_band=0.10
+)
 STILL = 1.0 * 0.1 + 1.0 * 0.15 / 2 + 0.05 + 0.03  # v_r T_r + S_s + C + Z = 0.255 m
-FRAME = 1.0 / 30.0
+FRAME = OBSERVATION_PERIOD
 
 
 def test_protective_distance_adds_the_hand_travel_during_reaction_and_stopping():
     assert protective_distance(0.0, P) == pytest.approx(STILL)
     assert protective_distance(1.0, P) == pytest.approx(STILL + 0.25)  # 1 m/s over 0.25 s
     assert protective_distance(-2.0, P) == pytest.approx(STILL)  # moving away counts as 0
-    slow = SeparationParameters(robot_speed=0.5)
+    slow = dc.replace(P, robot_speed=0.5)
     assert protective_distance(0.0, slow) == pytest.approx(0.05 + 0.0375 + 0.08)
 
 
@@ -54,11 +57,11 @@ def test_approach_speed_is_the_velocity_component_towards_the_nearest_robot_poin
     assert sep == pytest.approx(0.3) and v == pytest.approx(2.0)
 
 
-def test_parameters_reject_negative_values_and_take_the_tcp_speed_for_zero():
+def test_parameters_reject_negative_values():
     with pytest.raises(ValueError, match="reaction_time must be >= 0"):
         SeparationParameters(reaction_time=-0.1)
-    assert SeparationParameters.from_config(SafetyConfig(), 0.8).robot_speed == 0.8
-    assert SeparationParameters.from_config(SafetyConfig(robot_speed=0.3), 0.8).robot_speed == 0.3
+    with pytest.raises(ValueError, match="robot_speed must be >= 0"):
+        dc.replace(P, robot_speed=math.nan)
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,94 @@
+"""The person-side adapters: for the default scenario they give the systems' own defaults, and a
+scenario's settings reach the systems' parameters."""
+
+import inspect
+import json
+import math
+
+import pytest
+
+from diagrams import adapters
+from diagrams.scenario import Scenario, load_scenario
+from systems import rates
+from systems.human_arm_generator import GeneratorParams
+from systems.perception import GazeParams, MocapParams, ObjectParams
+from systems.perception_systems import GazeTracker, ObjectDetector, TorsoTracker
+from systems.phase_segmenter import SegmenterParams
+from systems.reach_surrogate import CARD_FILE, SURROGATE_DIR
+from systems.safety_monitor import SeparationParameters, SpeedSeparationMonitor
+from systems.simulated_human import HumanBehaviour, SimulatedHuman
+
+
+def _default(cls, name):
+    return inspect.signature(cls.__init__).parameters[name].default
+
+
+@pytest.mark.parametrize(
+    ("adapter", "defaults"),
+    [
+        (adapters.human_behaviour, HumanBehaviour()),
+        (adapters.mocap_params, MocapParams()),
+        (adapters.gaze_params, GazeParams()),
+        (adapters.object_params, ObjectParams()),
+        (adapters.segmenter_params, SegmenterParams()),
+        (adapters.separation_parameters, SeparationParameters()),
+    ],
+    ids=lambda v: getattr(v, "__name__", type(v).__name__),
+)
+def test_default_scenario_gives_the_systems_defaults(adapter, defaults):
+    assert adapter(Scenario()) == defaults
+
+
+def test_default_torso_noise_is_the_trackers():
+    assert adapters.torso_noise(Scenario()) == (
+        _default(TorsoTracker, "noise"),
+        _default(TorsoTracker, "yaw_noise"),
+    )
+
+
+def test_systems_default_rates_and_periods_are_the_scenarios():
+    s = Scenario()
+    assert s.estimator.observation_rate_hz == rates.OBSERVATION_RATE
+    for cls in (GazeTracker, ObjectDetector, TorsoTracker):
+        assert _default(cls, "rate") == s.estimator.observation_rate_hz
+    assert _default(SpeedSeparationMonitor, "measurement_period") == pytest.approx(
+        1.0 / s.estimator.observation_rate_hz
+    )
+    assert _default(SpeedSeparationMonitor, "period") == s.robot.control_period
+    assert _default(SimulatedHuman, "period") == s.robot.control_period
+
+
+def test_generator_steps_with_the_plant_and_has_the_surrogates_gains():
+    params = adapters.generator_params(Scenario())
+    assert params.time_step == pytest.approx(Scenario().plant_config.time_step)
+    card = json.loads((SURROGATE_DIR / CARD_FILE).read_text())
+    assert [params.kp, params.ki, params.kd] == card["dataset"]["generator_gains_kp_ki_kd"]
+    assert params == GeneratorParams()
+
+
+def test_scenario_settings_reach_the_systems():
+    s = load_scenario(
+        None,
+        [
+            "human.grasp_dwell=0.3",
+            "scene.box_zone_margin=0.12",
+            "perception.mocap_noise=0.002",
+            "perception.gaze_bias_deg=[1.0, 4.0]",
+            "perception.object_confidence=[0.5, 0.9]",
+            "perception.torso_yaw_noise_deg=2.0",
+            "safety.reaction_time=0.2",
+            "robot.tcp_speed=0.8",
+        ],
+        validate=False,
+    )
+    behaviour = adapters.human_behaviour(s)
+    assert behaviour.grasp_dwell == 0.3 and behaviour.box_zone_margin == 0.12
+    assert adapters.mocap_params(s).noise == 0.002
+    assert adapters.gaze_params(s).bias == (math.radians(1.0), math.radians(4.0))
+    assert adapters.object_params(s).confidence_range == (0.5, 0.9)
+    assert adapters.torso_noise(s)[1] == pytest.approx(math.radians(2.0))
+    separation = adapters.separation_parameters(s)
+    assert separation.reaction_time == 0.2
+    assert separation.robot_speed == 0.8  # robot_speed 0: the robot's top TCP speed
+    s.safety.robot_speed = 0.3
+    assert adapters.separation_parameters(s).robot_speed == 0.3
