@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
 from diagrams import human_model, ur5e_model
+from diagrams.errors import ScenarioError
 
 PRE_GRASP_HEIGHT = 0.10  # pre-grasp TCP height above the cube centre, m
 BOX_RELEASE_HEIGHT = 0.06  # release point above the box rim, m
@@ -174,8 +175,6 @@ def cube_layout(scenario) -> np.ndarray:
 
 def check_explicit_cubes(scenario, source: str) -> None:
     """Explicit cubes must match cube_count, lie in the region, keep their gaps, be reachable."""
-    from diagrams.scenario import ScenarioError
-
     scene = scenario.scene
     rows = np.asarray(scene.cubes, dtype=float)
     errors = []
@@ -268,8 +267,6 @@ def box_release_point(scene) -> np.ndarray:
 
 def check_reachability(scenario, source: str) -> None:
     """Both arms reach every vertex of ``cube_region`` and the box opening (by IK)."""
-    from diagrams.scenario import ScenarioError
-
     scene = scenario.scene
     errors = []
     z = scene.cube_size / 2

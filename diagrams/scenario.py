@@ -25,7 +25,7 @@ from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlantConfig
 from pydrake.systems.analysis import GetIntegrationSchemes, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams import human_model, ur5e_model
+from diagrams import human_model, layout, ur5e_model
 from diagrams.errors import ScenarioError
 from diagrams.scene_models import DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
 from systems.rates import OBSERVATION_RATE
@@ -601,8 +601,6 @@ def validate_scenario(
 
     Raises :class:`ScenarioError`, one line per problem naming the field.
     """
-    from diagrams import layout  # local: layout imports this module
-
     errors: list[str] = []
     _require(errors, scenario.seed >= 0, "seed", f"must be non-negative, got {scenario.seed}")
     _require(

@@ -10,6 +10,7 @@ from diagrams.scenario import load_scenario
 from systems import reach_grid as rg
 from systems.human_arm_generator import (
     N_SAMPLES,
+    SAMPLE_RATE,
     GeneratorParams,
     HumanArmCore,
     human_like,
@@ -64,7 +65,7 @@ def test_no_joint_leaves_its_limits_or_exceeds_its_speed_limit(core, reaches):
         assert np.all(r.q >= core.lower - 1e-12) and np.all(r.q <= core.upper + 1e-12)
         assert np.all(r.qdot_max <= core.speed_limits + 1e-9)
         # The 30 Hz samples agree: no joint moves faster than its limit between them.
-        assert np.all(np.abs(np.diff(r.q, axis=0)) * 30.0 <= core.speed_limits + 1e-9)
+        assert np.all(np.abs(np.diff(r.q, axis=0)) * SAMPLE_RATE <= core.speed_limits + 1e-9)
     # The paper's step reference asks for the largest speeds: the limits hold there too.
     r = core.reach(np.array([0.65, 0.3, 0.9225]), reference_kind="step")
     assert r.qdot_max.max() == pytest.approx(core.speed_limits.max(), rel=0.05)  # saturated
@@ -90,12 +91,12 @@ def _progress_speed_peak(core, target, duration, kind):
     r = core.reach(target, duration=duration, reference_kind=kind)
     axis = (target - r.hand[0]) / np.linalg.norm(target - r.hand[0])
     progress = np.diff(r.hand, axis=0) @ axis
-    return (np.argmax(progress) + 0.5) / 30 / duration, r
+    return (np.argmax(progress) + 0.5) / SAMPLE_RATE / duration, r
 
 
 @pytest.mark.parametrize("duration", [0.6, 0.9, 1.2])
 def test_the_default_reference_peaks_early_and_lifts_like_a_person(core, duration):
-    # facts.md ("Human motion"): reach-to-grasp speed peaks at about 35-45 % of the movement and
+    # Reach-to-grasp speed peaks at about 35-45 % of the movement and
     # the hand lifts on the way. Default "human_like": MJ(tau^0.8) (39 %) plus a 6 cm lift.
     target = np.array([0.5, 0.25, 0.9225])
     peak_h, r = _progress_speed_peak(core, target, duration, "human_like")

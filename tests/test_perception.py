@@ -13,6 +13,7 @@ from systems.perception import (
     observe_hand,
     single_gaze_ray,
 )
+from systems.rates import OBSERVATION_RATE
 
 
 def angles(rays, points):
@@ -35,7 +36,7 @@ def test_mocap_has_millimetre_noise_and_dropouts_as_nan_rows():
 
 def test_gaze_has_a_per_fixation_bias_of_two_to_three_degrees_and_per_frame_noise():
     n = 3000
-    times = np.arange(n) / 30
+    times = np.arange(n) / OBSERVATION_RATE
     fixations = [(t0, -0.3 + 0.001 * i, 0.1, 0.0225) for i, t0 in enumerate(np.arange(0, 100, 1.0))]
     points, ids = fixation_schedule(times, fixations)
     eyes = np.tile([-0.53, 0.0, 0.68], (n, 1))

@@ -19,8 +19,9 @@ from systems.perception_systems import (
     detect_frame,
     gaze_ray,
 )
+from systems.rates import OBSERVATION_RATE
 
-RATE = 30.0
+RATE = OBSERVATION_RATE
 HAND = np.array([-0.3, 0.1, 0.05])
 EYE = np.array([-0.53, 0.0, 0.68])
 CUBE = np.array([-0.2, 0.1, 0.0225])

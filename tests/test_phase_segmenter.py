@@ -14,8 +14,9 @@ from systems.human_reach import draw_reach
 from systems.packing_task import GRASP, IDLE, REACH, RELEASE, RETREAT, TRANSPORT
 from systems.perception import observe_hand
 from systems.phase_segmenter import PhaseSegmenter, PhaseSegmenterCore
+from systems.rates import OBSERVATION_RATE
 
-RATE = 30.0
+RATE = OBSERVATION_RATE
 # The default scene (scenarios/default.yaml), world frame, table top at z = 0.
 HOME = np.array([-0.47, 0.26, 0.06])  # the hand at the home posture
 SCENE = types.SimpleNamespace(box_xy=(-0.05, 0.48), box_inner_size=(0.26, 0.26, 0.10))

@@ -11,6 +11,7 @@ from diagrams.collaboration import MakeCollaborationDiagram
 from diagrams.scenario import load_scenario
 from systems import packing_task as task
 from systems.phase_segmenter import transition_errors
+from systems.rates import OBSERVATION_RATE
 from systems.simulated_human import (
     M_FIXATE,
     M_GRASP,
@@ -201,7 +202,7 @@ def _solo_run(seed):
     k = 0
     while not logger.finished(l_ctx) and ctx.get_time() < scenario.duration:
         k += 1
-        sim.AdvanceTo(k / 30.0)
+        sim.AdvanceTo(k / OBSERVATION_RATE)
         ref = human.GetOutputPort("hand_reference").Eval(h_ctx)
         errors.append(np.linalg.norm(ref - hand.CalcPoseInWorld(p_ctx).translation()))
         modes.append(mode_name(h_ctx.get_discrete_state(0).get_value()))
