@@ -324,14 +324,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _report(error: Exception) -> int:
+    """Bad input: one line per problem on stderr, exit status 2."""
+    for line in str(error).splitlines():
+        print(f"hrc: error: {line}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except (ScenarioError, LayoutError) as e:
-        for line in str(e).splitlines():
-            print(f"hrc: error: {line}", file=sys.stderr)
-        return 2
+        return _report(e)
+    except ValueError as e:
+        # torch comes with this module: imported only on this error path.
+        from systems.reach_surrogate import SurrogateCoverageError
+
+        if not isinstance(e, SurrogateCoverageError):
+            raise
+        return _report(e)
     except KeyboardInterrupt:
         print("hrc: interrupted", file=sys.stderr)
         return 130

@@ -543,9 +543,14 @@ def parse_override(assignment: str) -> str:
 
 
 def load_scenario(
-    path: str | Path | None = None, overrides: typing.Sequence[str] = (), validate: bool = True
+    path: str | Path | None = None,
+    overrides: typing.Sequence[str] = (),
+    validate: bool = True,
+    estimator: bool | None = None,
 ) -> Scenario:
-    """Loads a scenario file (``None``: the defaults), applies ``--set`` overrides, validates.
+    """Loads a scenario file (``None``: the defaults), applies ``--set`` overrides, validates
+    (``estimator``: as :func:`validate_scenario`; True for a tool that runs the estimator
+    whatever the method).
 
     Raises :class:`ScenarioError` whose message names the file, the field and the problem.
     """
@@ -560,7 +565,7 @@ def load_scenario(
     for assignment in overrides:
         scenario = _load_checked(parse_override(assignment), f"--set {assignment}", scenario)
     if validate:
-        validate_scenario(scenario, source)
+        validate_scenario(scenario, source, estimator=estimator)
     return scenario
 
 

@@ -85,3 +85,12 @@ def test_bad_estimator_setting_exits_2_in_one_line_in_process(capsys, repo, over
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1, lines
     assert lines[0].startswith(f"hrc: error: {path}: {field}: ")
+
+
+def test_coverage_error_of_an_offline_tool_exits_2_in_one_line(capsys, tmp_path):
+    # The default scenario holds (no estimator), so the evaluation's own surrogate check fails.
+    argv = ["evaluate-intent", "--set", "human.height=1.62", "--layouts", "1", "--workers", "1"]
+    assert main([*argv, "--quiet", "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines
+    assert "the surrogate was trained for a person of height 1.690 m, not 1.620 m" in lines[0]

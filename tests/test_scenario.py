@@ -210,6 +210,8 @@ def test_surrogate_coverage_is_checked_only_where_the_estimator_runs(repo):
     # ... but an offline estimator tool asks for the check explicitly.
     with pytest.raises(ScenarioError, match="human.height: the surrogate was trained"):
         validate_scenario(scenario, estimator=True)
+    with pytest.raises(ScenarioError, match="human.height: the surrogate was trained"):
+        load_scenario(repo / "scenarios/default.yaml", ["human.height=1.62"], estimator=True)
 
 
 def test_surrogate_folder_without_weights_is_rejected(repo, tmp_path):
