@@ -625,23 +625,14 @@ def validate_scenario(
         f"must be positive, got {scenario.visualization.publish_period}",
     )
     _validate_drake_configs(scenario, errors)
-    s = scenario.scene
-    region = np.asarray(s.cube_region, dtype=float)
-    if len(region) < 3:
-        errors.append("scene.cube_region: needs at least 3 vertices")
-    elif not layout.is_convex_ccw(region):
-        errors.append("scene.cube_region: vertices must form a convex polygon, counter-clockwise")
-    half = np.asarray(s.table_size) / 2
-    if len(region) >= 3 and np.any(np.abs(region) > half + 1e-9):
-        errors.append(
-            f"scene.cube_region: vertices must lie on the table (|x|<={half[0]}, |y|<={half[1]})"
-        )
     _raise(errors, source)
-    if uses_estimator(scenario) if estimator is None else estimator:
+    if estimator is None:
+        estimator = uses_estimator(scenario)
+    if estimator:
         # Before the layout: a person the surrogate does not cover fails without a reach grid.
         _validate_surrogate(scenario, errors)
         _raise(errors, source)
-    if s.cubes:
+    if scenario.scene.cubes:
         layout.check_explicit_cubes(scenario, source)
     else:
         try:  # the seeded layout the diagram will use: inside the region and the reach grid
@@ -685,6 +676,15 @@ def _validate_scene(s: SceneConfig, errors: list[str]) -> None:
     _within(errors, "scene.box_clearance", s.box_clearance, 0.0, 0.3, " m")
     _within(errors, "scene.box_zone_margin", s.box_zone_margin, 0.0, 5.0)
     _within(errors, "scene.box_zone_height", s.box_zone_height, 0.0, 5.0)
+    region = np.asarray(s.cube_region, dtype=float)
+    if len(region) < 3:
+        errors.append("scene.cube_region: needs at least 3 vertices")
+    elif not layout.is_convex_ccw(region):
+        errors.append("scene.cube_region: vertices must form a convex polygon, counter-clockwise")
+    if len(region) >= 3 and np.any(np.abs(region) > half + 1e-9):
+        errors.append(
+            f"scene.cube_region: vertices must lie on the table (|x|<={half[0]}, |y|<={half[1]})"
+        )
 
 
 def _validate_human(scenario: Scenario, errors: list[str]) -> None:
@@ -856,6 +856,7 @@ def _validate_supervisor(method, cube_count: int, errors: list[str]) -> None:
 def _validate_drake_configs(scenario: Scenario, errors: list[str]) -> None:
     """Drake's plant and simulator settings: numbers here (Drake aborts on some), names by Drake."""
     p, sim = scenario.plant_config, scenario.simulator_config
+    before = len(errors)
     _within(errors, "plant_config.time_step", p.time_step, 0.0005, 0.02, " s for this scene")
     for name in ("penetration_allowance", "stiction_tolerance"):
         value = getattr(p, name)
@@ -866,7 +867,7 @@ def _validate_drake_configs(scenario: Scenario, errors: list[str]) -> None:
         "plant_config.sap_near_rigid_threshold",
         f"must be non-negative, got {p.sap_near_rigid_threshold}",
     )
-    if not errors:
+    if len(errors) == before:
         try:  # contact_model, discrete_contact_approximation, contact_surface_representation
             AddMultibodyPlant(p, DiagramBuilder())
         except RuntimeError as e:
