@@ -17,6 +17,7 @@ import functools
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
+from diagrams.errors import ScenarioError
 from models import human_model, ur5e_model
 from models.scene_models import BOX_WALL
 from systems.reach_grid import DEFAULT_SPACING, ReachGrid, reachable_mask
@@ -175,8 +176,6 @@ def cube_layout(scenario) -> np.ndarray:
 
 def check_explicit_cubes(scenario, source: str) -> None:
     """Explicit cubes must match cube_count, lie in the region, keep their gaps, be reachable."""
-    from diagrams.scenario import ScenarioError
-
     scene = scenario.scene
     rows = np.asarray(scene.cubes, dtype=float)
     errors = []
@@ -269,8 +268,6 @@ def box_release_point(scene) -> np.ndarray:
 
 def check_reachability(scenario, source: str) -> None:
     """Both arms reach every vertex of ``cube_region`` and the box opening (by IK)."""
-    from diagrams.scenario import ScenarioError
-
     scene = scenario.scene
     errors = []
     z = scene.cube_size / 2
