@@ -73,7 +73,6 @@ def _dataset(args) -> int:
 
     if args.n < 1 or args.workers < 1 or args.chunk_size < 1:
         raise ScenarioError("--n, --workers and --chunk-size must be at least 1")
-    from diagrams.scenario import SCENARIOS_DIR
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
     bar = tqdm(total=args.n, unit="reach", disable=args.quiet or None)
@@ -190,11 +189,12 @@ def _evaluate_intent(args) -> int:
     from tqdm import tqdm
 
     from diagrams import intent_evaluation as ie
-    from diagrams.scenario import SCENARIOS_DIR
 
     if args.layouts < 1 or args.workers < 1:
         raise ScenarioError("--layouts and --workers must be at least 1")
-    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    scenario = load_scenario(
+        args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
+    )
     config = ie.EvaluationConfig(layouts=args.layouts, seed_offset=args.seed_offset)
     bar = tqdm(total=args.layouts, unit="layout", disable=args.quiet or None)
 
@@ -218,10 +218,11 @@ def _evaluate_intent(args) -> int:
 
 def _predict(args) -> int:
     from diagrams.predict import InputError, predict_files
-    from diagrams.scenario import SCENARIOS_DIR
     from systems.reach_surrogate import SurrogateCoverageError
 
-    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    scenario = load_scenario(
+        args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
+    )
     try:
         n = predict_files(scenario, args.trajectory, args.objects, args.gaze, args.out)
     except (InputError, SurrogateCoverageError) as e:

@@ -52,7 +52,15 @@ from collections.abc import Callable
 import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
-from diagrams.adapters import person_pose, prior_params, reach_tracker_for, table_half
+from diagrams.adapters import (
+    gaze_params,
+    mocap_params,
+    object_params,
+    person_pose,
+    prior_params,
+    reach_tracker_for,
+    table_half,
+)
 from diagrams.layout import cube_layout, human_base_pose
 from diagrams.scenario import Scenario
 from models import human_model
@@ -148,6 +156,7 @@ class _Simulator:
         scene = scenario.scene
         self.box_point = np.array([scene.box_xy[0], scene.box_xy[1], scene.box_inner_size[2]])
         self.z = scene.cube_size / 2
+        self.sensors = mocap_params(scenario), gaze_params(scenario), object_params(scenario)
 
     def eyes(self, q) -> np.ndarray:
         out = np.empty((len(q), 3))
@@ -166,7 +175,8 @@ class _Simulator:
         x_des, v_ff = person.reference(times - onset)
         result = self.core.reach(x_des=x_des, v_ff=v_ff, q0=self.q_home)
         hand_W = result.hand @ self.R.T + self.p
-        mocap = observe_hand(rng, hand_W)
+        mocap_p, gaze_p, object_p = self.sensors
+        mocap = observe_hand(rng, hand_W, mocap_p)
         mean, sd, lo, hi = config.gaze_lead
         lead = float(np.clip(rng.normal(mean, sd), lo, hi))
         frames = np.arange(N_SAMPLES) / SAMPLE_RATE
@@ -176,8 +186,8 @@ class _Simulator:
             (onset + person.duration, *self.box_point),
         ]
         points, ids = fixation_schedule(frames, fixations)
-        gaze = gaze_rays(rng, self.eyes(result.q), points, ids)
-        detected, confidence = detect_objects(rng, cubes_W)
+        gaze = gaze_rays(rng, self.eyes(result.q), points, ids, gaze_p)
+        detected, confidence = detect_objects(rng, cubes_W, object_p)
         return ReachRecord(
             layout, target, detected, confidence, mocap, gaze, onset, person.duration
         )

@@ -135,9 +135,9 @@ MASS_FRACTIONS = {
 #: base (0.250, 0.201, 1.026)).
 HOME_POSTURE = (0.045, -0.016, -0.529, 0.159, 0.042, 1.627, 1.27, 0.008, -0.026)
 
-#: Secondary-task posture for the generator's nullspace pull and the IK's posture cost: the
-#: earlier home posture (hand in front of the left hip, about 0.12 m above the table), kept as it
-#: was when the home moved so the generator's posture behaviour is unchanged.
+#: Secondary-task posture for the generator's nullspace pull and the IK's posture cost: the hand
+#: in front of the left hip, about 0.12 m above the table (the posture the surrogate's data were
+#: generated with, so it stays fixed whatever the home).
 RELAXED_POSTURE = (0.0, 0.0, -0.26, 0.08, 0.12, 1.68, 1.27, 0.0, 0.0)
 
 _SKIN = "0.87 0.70 0.58 1"

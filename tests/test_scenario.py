@@ -13,6 +13,7 @@ from diagrams.scenario import (
     load_scenario,
     validate_scenario,
 )
+from systems import grid_abc
 
 
 def test_default_scenario_loads_with_sixteen_cubes_and_sap(repo):
@@ -225,9 +226,8 @@ def test_surrogate_folder_without_weights_is_rejected(repo, tmp_path):
 
 
 def test_kernels_are_the_estimators():
-    from systems import abc_intent_estimator
-
-    assert KERNELS == abc_intent_estimator.KERNELS
+    # The schema keeps its own list so that validation imports no torch; they must agree.
+    assert KERNELS == grid_abc.KERNELS
 
 
 @pytest.mark.parametrize(
