@@ -97,7 +97,15 @@ def table_half(scenario) -> np.ndarray:
 
 def box_region(scenario: Scenario) -> BoxRegion:
     """The box of the scenario's scene (inner footprint, floor and rim heights)."""
-    return BoxRegion.from_scene(scenario.scene, BOX_WALL)
+    scene = scenario.scene
+    ix, iy, depth = scene.box_inner_size
+    return BoxRegion(
+        center=(float(scene.box_xy[0]), float(scene.box_xy[1])),
+        yaw=float(scene.box_yaw),
+        inner_size=(float(ix), float(iy)),
+        floor_z=float(BOX_WALL),
+        rim_z=float(depth + BOX_WALL),
+    )
 
 
 def motion_limits(scenario: Scenario) -> MotionLimits:

@@ -67,7 +67,7 @@ def release_heights(scenario, box: packing_task.BoxRegion, behaviour: HumanBehav
 
 def simulated_human_core(scenario) -> SimulatedHumanCore:
     """The person's decision core for ``scenario`` (seeded by the scenario's seed)."""
-    box = packing_task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
+    box = adapters.box_region(scenario)
     behaviour = adapters.human_behaviour(scenario)
     return SimulatedHumanCore(
         home_hand_position(scenario),

@@ -72,18 +72,6 @@ class BoxRegion:
     floor_z: float
     rim_z: float
 
-    @classmethod
-    def from_scene(cls, scene, wall: float) -> BoxRegion:
-        """From a scenario's ``scene`` section and the box's wall thickness."""
-        ix, iy, depth = scene.box_inner_size
-        return cls(
-            center=(float(scene.box_xy[0]), float(scene.box_xy[1])),
-            yaw=float(scene.box_yaw),
-            inner_size=(float(ix), float(iy)),
-            floor_z=float(wall),
-            rim_z=float(depth + wall),
-        )
-
     def to_box_frame(self, xy: np.ndarray) -> np.ndarray:
         """World (x, y) points (N, 2) in the box's own axes, relative to its centre."""
         c, s = np.cos(self.yaw), np.sin(self.yaw)

@@ -9,8 +9,8 @@ cell centre at every integer multiple of the spacing. A cell belongs to the grid
   joint limits (:func:`models.human_model.human_hand_ik`, position only, within
   :data:`IK_TOLERANCE`), found independently of the generator; and
 * its centre lies on the table top, inset by half a cube (a cube centred there rests wholly on
-  the table), for the scenario's placement of the person (the caller's ``mask``: the scenario's
-  grid is built by ``diagrams.layout.reach_grid``).
+  the table), for the scenario's placement of the person (``diagrams.layout.reach_grid`` builds
+  a scenario's grid from :func:`reachable_mask` and the table).
 
 The IK part depends only on the person's height and the grasp height, so it is computed once per
 pair and cached on disk (:func:`reachable_mask`): IK on a coarse lattice (every

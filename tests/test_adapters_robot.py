@@ -60,8 +60,10 @@ def test_motion_limits_defaults_are_the_default_robot():
 def test_box_region_is_the_scenes_box():
     scenario = Scenario()
     scenario.scene.box_xy = [0.1, 0.2]
-    assert adapters.box_region(scenario) == BoxRegion.from_scene(scenario.scene, BOX_WALL)
-    assert adapters.box_region(scenario).center == (0.1, 0.2)
+    scenario.scene.box_inner_size = [0.2, 0.24, 0.1]
+    assert adapters.box_region(scenario) == BoxRegion(
+        center=(0.1, 0.2), yaw=0.0, inner_size=(0.2, 0.24), floor_z=BOX_WALL, rim_z=0.1 + BOX_WALL
+    )
 
 
 def test_controller_and_supervisor_periods_and_attempts_default_to_the_scenarios():

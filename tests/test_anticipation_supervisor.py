@@ -10,9 +10,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from diagrams import adapters
 from diagrams.layout import robot_base_pose
 from diagrams.scenario import load_scenario
-from models.scene_models import BOX_WALL
 from systems import packing_task as task
 from systems.anticipation_supervisor import (
     AnticipationSupervisor,
@@ -415,7 +415,7 @@ def test_closed_loop_with_the_robot_controller_pick_wait_then_place():
     scenario = load_scenario(REPO / "scenarios/test_small.yaml")
     s = scenario.scene
     n = s.cube_count
-    box = task.BoxRegion.from_scene(s, BOX_WALL)
+    box = adapters.box_region(scenario)
     X_base = robot_base_pose(scenario)
     z = s.cube_size / 2
     poses = np.array([[x, y, z, yaw] for x, y, yaw in s.cubes])

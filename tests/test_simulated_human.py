@@ -6,10 +6,9 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from diagrams import human_side
+from diagrams import adapters, human_side
 from diagrams.collaboration import MakeCollaborationDiagram
 from diagrams.scenario import load_scenario
-from models import scene_models
 from systems import packing_task as task
 from systems.phase_segmenter import transition_errors
 from systems.rates import OBSERVATION_RATE
@@ -245,7 +244,7 @@ def test_segmenter_recovers_the_phase_boundaries(solo_runs):
 def test_segmenter_for_the_scenario_sees_the_box_slots():
     scenario = load_scenario("scenarios/solo_human.yaml")
     seg = human_side.segmenter_for(scenario)
-    box = task.BoxRegion.from_scene(scenario.scene, scene_models.BOX_WALL)
+    box = adapters.box_region(scenario)
     slots = box.slots(scenario.scene.cube_size, 16) + [0, 0, 0.015]
     assert np.all(np.linalg.norm(slots - seg.release_point, axis=1) < seg.params.release_radius)
     np.testing.assert_allclose(seg.home, human_side.home_hand_position(scenario))

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from diagrams import adapters
 from diagrams.collaboration import MakeCollaborationDiagram, cube_poses, simulate
 from diagrams.scenario import ScenarioError, SoloRobot, load_scenario
 from systems import packing_task as task
@@ -70,7 +71,7 @@ def test_held_cube_stays_within_5mm_of_the_tcp_through_the_transport(one_cube_ru
 
 def test_released_cube_rests_in_the_box_and_the_robot_is_back_home(one_cube_run):
     scenario, built, context, log = one_cube_run
-    box = task.BoxRegion.from_scene(scenario.scene, 0.008)
+    box = adapters.box_region(scenario)
     final = cube_poses(built, context)[0]
     assert box.contains(final[None, 4:7])[0]
     assert final[6] == pytest.approx(box.floor_z + scenario.scene.cube_size / 2, abs=0.002)

@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from diagrams import adapters
 from diagrams.collaboration import simulate
 from diagrams.scenario import Scripted, load_scenario
 from systems import packing_task as task
@@ -85,7 +86,7 @@ def test_point_polyline_distance_takes_the_nearest_segment():
 
 def test_box_region_contains_only_centres_over_the_floor_and_below_the_rim():
     scenario = load_scenario(REPO / "scenarios/test_small.yaml")
-    box = task.BoxRegion.from_scene(scenario.scene, 0.008)
+    box = adapters.box_region(scenario)
     cx, cy = scenario.scene.box_xy
     points = np.array([[cx, cy, 0.03], [cx + 0.12, cy, 0.03], [cx + 0.14, cy, 0.03], [cx, cy, 0.2]])
     assert list(box.contains(points)) == [True, True, False, False]

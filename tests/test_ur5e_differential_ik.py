@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from diagrams import adapters
 from diagrams.layout import robot_base_pose
 from diagrams.scenario import load_scenario
-from models.scene_models import BOX_WALL
 from systems import packing_task as task
 from systems.rates import CONTROL_PERIOD
 from systems.ur5e_differential_ik import (
@@ -35,7 +35,7 @@ def scenario():
 
 @pytest.fixture(scope="module")
 def controller(scenario):
-    box = task.BoxRegion.from_scene(scenario.scene, BOX_WALL)
+    box = adapters.box_region(scenario)
     kinematics = ArmKinematics(robot_base_pose(scenario), scenario.robot.home_posture, DT)
     return PickPlaceController(
         kinematics, scenario.robot.home_posture, box, 4, scenario.scene.cube_size, MotionLimits()
