@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import dataclasses as dc
 import gc
+import hashlib
 import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import (
     Meshcat,
     MeshcatParams,
@@ -39,6 +41,12 @@ from systems.fluency_metrics import FluencyMetrics, fluency_metrics
 from systems.intent_overlay import add_intent_overlay
 from systems.task_logger import TaskLog, TaskLogger
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
+
+
+def scenario_sha256(scenario: Scenario) -> str:
+    """The sha256 (hex) of the scenario as YAML (``yaml_dump_typed``): what a run summary
+    records as the scenario it was made for."""
+    return hashlib.sha256(yaml_dump_typed(scenario).encode()).hexdigest()
 
 
 def make_meshcat() -> Meshcat:
@@ -174,7 +182,9 @@ class RunSummary:
 
     ``T`` is None when the run failed; the fluency figures (``FD``, ``RI``, ``HI``, ``H_IDLE``,
     ...) are written flat, each None where undefined. A run that raised (``error``) has only its
-    method, seed, success, ``T`` and ``failure``. ``run`` ... ``scenario``, where set, follow.
+    method, seed, success, ``T`` and ``failure``. ``run`` ... ``scenario_sha256``, where set,
+    follow: ``scenario_sha256`` (:func:`scenario_sha256`), ``method`` and ``seed`` say which run
+    the summary belongs to, so a resumed experiment reuses it only for that run.
     """
 
     method: str
@@ -197,6 +207,7 @@ class RunSummary:
     layout_seed: int | None = None  # the experiment's seed of the run's layout
     traceback: str | None = None  # the path of a raised run's traceback.txt
     scenario: str | None = None  # the scenario file (``hrc simulate --out``)
+    scenario_sha256: str | None = None  # the simulated scenario's hash (:func:`scenario_sha256`)
 
     @classmethod
     def raised(cls, method: str, seed: int, e: BaseException) -> RunSummary:
@@ -227,7 +238,7 @@ class RunSummary:
             )
             if self.failure is not None:
                 out["failure"] = self.failure
-        for key in ("run", "layout_seed", "traceback", "scenario"):
+        for key in ("run", "layout_seed", "traceback", "scenario", "scenario_sha256"):
             if getattr(self, key) is not None:
                 out[key] = getattr(self, key)
         return out
@@ -257,6 +268,7 @@ class SimulationResult:
     cube_poses_initial: np.ndarray  # (N, 7) [qw qx qy qz x y z] per cube
     cube_poses_final: np.ndarray
     log: TaskLog | None = None  # the task logger's record
+    scenario_sha256: str | None = None  # the simulated scenario's (:func:`scenario_sha256`)
 
     @property
     def real_time_factor(self) -> float:
@@ -292,6 +304,7 @@ class SimulationResult:
             wall_time=self.wall_time,
             real_time_factor=self.real_time_factor,
             phases={} if log is None else log.phases,
+            scenario_sha256=self.scenario_sha256,
         )
         if not self.success:
             summary.failure = (
@@ -375,4 +388,5 @@ def simulate(
         cube_poses_initial=initial,
         cube_poses_final=cube_poses(built, context),
         log=logger.read(logger_context),
+        scenario_sha256=scenario_sha256(scenario),
     )

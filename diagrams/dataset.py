@@ -19,15 +19,20 @@ Everything is in the human's **base frame** (the grid's frame), so the data hold
 placement of the person. Reaches ending more than :data:`VALID_DISTANCE` from their target are
 counted, reported and left out. Work is split in seeded chunks saved under
 ``<out>.chunks/``; an interrupted run keeps its finished chunks and resumes where it stopped.
+Each chunk records its index and the dataset's fingerprint; a chunk that cannot be read, lacks
+an array, has the wrong size, or is not chunk ``k`` of this dataset (another index, another
+fingerprint, other draws) is made again with a warning line (:func:`chunk_problem`).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
 import json
+import logging
 import os
 import pathlib
 import time
+import zipfile
 from collections.abc import Callable
 
 import numpy as np
@@ -51,6 +56,10 @@ VALID_DISTANCE = 0.03  # m: a reach ending farther than this from its target is 
 CHUNK_SIZE = 200
 _RNG_STREAM_DATASET = 4
 _FORMAT = 1
+# A chunk's arrays (merged into the dataset) and its integrity records (not merged).
+CHUNK_ARRAYS = ("targets", "starts", "duration", "cell_index", "trajectories", "final_error")
+DRAWN = ("targets", "starts", "duration", "cell_index")  # what draw_chunk(spec, k) fixes
+_log = logging.getLogger(__name__)  # unconfigured: Python prints its warnings as bare lines
 
 
 @dc.dataclass(frozen=True)
@@ -146,7 +155,47 @@ def generate_chunk(spec: DatasetSpec, k: int) -> dict[str, np.ndarray]:
 
 def _run_chunk(job) -> tuple[int, dict]:
     spec, k = job
-    return k, generate_chunk(spec, k)
+    data = generate_chunk(spec, k)
+    data["chunk_index"] = np.array(k)
+    data["fingerprint"] = np.array(json.dumps(spec.fingerprint(), sort_keys=True))
+    return k, data
+
+
+def load_chunk(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """A chunk file's arrays; ValueError (naming what failed) when it cannot be read."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        raise ValueError(f"unreadable ({type(e).__name__}: {e})") from None
+
+
+def chunk_problem(chunk: dict, spec: DatasetSpec, k: int) -> str | None:
+    """Why ``chunk`` is not chunk ``k`` of ``spec`` (None: it is).
+
+    Its index and fingerprint, where recorded, must be ``k``'s and ``spec``'s; its arrays must
+    all be there with ``spec.chunk_rows(k)`` rows, and its draws must be ``draw_chunk(spec, k)``
+    (which also tells a chunk of another index from this one without the records).
+    """
+    missing = [key for key in CHUNK_ARRAYS if key not in chunk]
+    if missing:
+        return f"lacks {', '.join(missing)}"
+    if "chunk_index" in chunk and int(chunk["chunk_index"]) != k:
+        return f"is chunk {int(chunk['chunk_index'])}, not {k}"
+    if "fingerprint" in chunk and json.loads(str(chunk["fingerprint"])) != json.loads(
+        json.dumps(spec.fingerprint())
+    ):
+        return "belongs to another dataset (its fingerprint differs)"
+    m = spec.chunk_rows(k)
+    shapes = {"trajectories": (m, N_SAMPLES, 3), "targets": (m, 3), "starts": (m, 3)}
+    for key in CHUNK_ARRAYS:
+        want = shapes.get(key, (m,))
+        if chunk[key].shape != want:
+            return f"{key} has shape {chunk[key].shape}, not {want}"
+    drawn = draw_chunk(spec, k)
+    if not all(np.array_equal(chunk[key], drawn[key]) for key in DRAWN):
+        return f"its targets, starts or durations are not chunk {k}'s draws"
+    return None
 
 
 def _save_atomic(path: pathlib.Path, arrays: dict) -> None:
@@ -236,12 +285,19 @@ def generate_dataset(
     for k, path in enumerate(paths):
         if path.exists():
             try:
-                with np.load(path) as data:
-                    chunk = {key: data[key] for key in data.files}
-            except (OSError, ValueError):
-                continue  # a damaged chunk is made again
-            if len(chunk["targets"]) == spec.chunk_rows(k):  # else: the last one, resized
+                chunk = load_chunk(path)
+            except ValueError as e:
+                why = str(e)
+            else:
+                try:
+                    why = chunk_problem(chunk, spec, k)
+                except (ValueError, TypeError) as e:  # a record of the wrong type
+                    why = f"malformed ({type(e).__name__}: {e})"
+            if why is None:
                 chunks[k] = chunk
+            elif not (k == spec.n_chunks - 1 and why.startswith("targets has shape")):
+                _log.warning("hrc: warning: %s: %s; the chunk is made again", path, why)
+            # else: the last chunk of a smaller n, resized: made again without a warning
     resumed = len(chunks)
     done = sum(len(c["targets"]) for c in chunks.values())
     if progress:
@@ -259,7 +315,7 @@ def generate_dataset(
             progress(done, spec.n)
 
     merged = {
-        key: np.concatenate([chunks[k][key] for k in range(spec.n_chunks)]) for key in chunks[0]
+        key: np.concatenate([chunks[k][key] for k in range(spec.n_chunks)]) for key in CHUNK_ARRAYS
     }
     valid = merged["final_error"] <= VALID_DISTANCE
     grid = reach_grid(scenario)

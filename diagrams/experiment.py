@@ -14,10 +14,18 @@ Files under ``out`` (``results/`` by default):
 
 * ``runs/manifest.json``: the base scenario (YAML); a folder holding another scenario's runs is
   refused, so resumed runs always belong to this experiment;
-* ``runs/<method>/run_<i>/summary.json``: the run's summary with ``run`` and
-  ``layout_seed``; a failed run (a timeout, or an exception, whose traceback is kept beside it
-  as ``traceback.txt``) records ``failure`` and is reported in the table, never dropped. A
-  finished run is reused on the next invocation (resumable); a run that raised is run again;
+* ``runs/<method>/run_<i>/summary.json``: the run's summary with ``run``, ``layout_seed``
+  and ``scenario_sha256`` (the hash of the run's own scenario); a failed run (a timeout, or an
+  exception, whose traceback is kept beside it as ``traceback.txt``) records ``failure`` and is
+  reported in the table, never dropped. A finished run is reused on the next invocation
+  (resumable) only when its summary is the run's: a JSON object with the folder's method, the
+  run's index and seed, a boolean ``success`` and ``T``, and the run's scenario hash
+  (:func:`reusable`). A summary that is damaged or belongs to another run (unreadable, a list,
+  ``{}``, another method or seed) is run again with a warning line; one made for another
+  scenario refuses the folder, as the manifest does. A summary written before summaries held
+  the hash is trusted when the manifest's scenario matches (the manifest is the authority);
+  without a manifest it cannot be told apart from another scenario's and is refused. A run
+  that raised is run again;
 * ``table1.md`` / ``table1.json`` / ``table1.csv`` / ``table1_runs.csv``:
   :func:`diagrams.table.write_table`;
 * ``phase_diagram.png`` / ``.svg``: :func:`diagrams.figures.plot_phase_diagram`.
@@ -29,6 +37,7 @@ import contextlib
 import copy
 import dataclasses as dc
 import json
+import logging
 import time
 import traceback
 from collections.abc import Callable, Sequence
@@ -36,12 +45,14 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed
 
-from diagrams.collaboration import RunSummary, simulate
+from diagrams.collaboration import RunSummary, scenario_sha256, simulate
 from diagrams.figures import plot_phase_diagram
 from diagrams.methods import by_name, method_name
 from diagrams.parallel import imap_unordered
 from diagrams.scenario import Scenario, ScenarioError, validate_scenario
 from diagrams.table import write_table
+
+_log = logging.getLogger(__name__)  # unconfigured: Python prints its warnings as bare lines
 
 # ------------------------------------------------------------------------------ methods
 
@@ -90,14 +101,15 @@ def run_one(job: tuple[Scenario, str, int]) -> RunOutcome:
     base, method, run = job
     seed = base.seed + run
     error = None
+    scenario = run_scenario(base, method, run)
     try:
-        scenario = run_scenario(base, method, run)
         validate_scenario(scenario, f"{method} run {run} (seed {seed})")
         summary = simulate(scenario).run_summary()
     except Exception as e:  # noqa: BLE001 (a failed run is recorded, never lost)
         summary = RunSummary.raised(method, seed, e)
         error = traceback.format_exc()
     summary.run, summary.layout_seed = run, seed
+    summary.scenario_sha256 = scenario_sha256(scenario)
     return RunOutcome(summary, error)
 
 
@@ -122,6 +134,53 @@ def run_path(out: Path, method: str, run: int) -> Path:
     return Path(out) / "runs" / method / f"run_{run:03d}" / "summary.json"
 
 
+RAISED = "the run raised"  # why a raised run is run again (no warning: that is the rule)
+
+
+class ForeignRunError(ValueError):
+    """A run folder holding a summary made for another scenario."""
+
+
+def reusable(old, base: Scenario, method: str, run: int, manifest_trusted: bool) -> str | None:
+    """None when ``old`` (a summary.json's parsed JSON) is run ``run`` of ``method`` on ``base``
+    and finished (reusable); otherwise why not.
+
+    Raises :class:`ForeignRunError` for a summary made for another scenario, or one without a
+    scenario hash when ``manifest_trusted`` is False (no manifest vouches for it).
+    """
+    if not isinstance(old, dict):
+        return f"not a JSON object (a {type(old).__name__})"
+    if old.get("error"):
+        return RAISED
+    missing = [k for k in ("method", "seed", "success", "T") if k not in old]
+    if missing:
+        return f"holds no {', '.join(missing)}"
+    seed = base.seed + run
+    if old["method"] != method:
+        return f"a summary of method {old['method']!r}, not {method!r}"
+    if old["seed"] != seed or old.get("run", run) != run:
+        return (
+            f"a summary of seed {old['seed']!r} (run {old.get('run')!r}), not of seed {seed} "
+            f"(run {run})"
+        )
+    if not isinstance(old.get("success"), bool) or not (
+        old.get("T") is None or isinstance(old.get("T"), int | float)
+    ):
+        return "no boolean 'success' and numeric or null 'T'"
+    sha = old.get("scenario_sha256")
+    if sha is None and not manifest_trusted:
+        raise ForeignRunError(
+            "records no scenario hash and no manifest.json says which scenario the folder's "
+            "runs belong to; remove the folder or choose another --out"
+        )
+    if sha is not None and sha != scenario_sha256(run_scenario(base, method, run)):
+        raise ForeignRunError(
+            "made for another scenario (its scenario_sha256 differs); remove the folder or "
+            "choose another --out"
+        )
+    return None
+
+
 def run_experiment(
     scenario,
     methods: Sequence[str],
@@ -143,29 +202,44 @@ def run_experiment(
     out = Path(out)
     text = yaml_dump_typed(scenario)
     manifest = out / "runs" / "manifest.json"
-    if manifest.exists():
-        if json.loads(manifest.read_text()).get("scenario") != text:
+    trusted = manifest.exists()
+    if trusted:
+        try:
+            recorded = json.loads(manifest.read_text())
+        except ValueError as e:
+            raise ValueError(f"{manifest}: not valid JSON ({e}); remove the folder") from None
+        if not isinstance(recorded, dict) or recorded.get("scenario") != text:
             raise ValueError(
                 f"{manifest.parent}: holds runs of another scenario (or other --set values); "
                 "remove the folder or choose another --out"
             )
-    else:
-        manifest.parent.mkdir(parents=True, exist_ok=True)
-        manifest.write_text(json.dumps({"scenario": text}, indent=1) + "\n")
 
     summaries: dict[str, list] = {m: [None] * runs for m in methods}
     jobs = []
     for method in methods:
         for i in range(runs):
             path = run_path(out, method, i)
+            if not path.exists():
+                jobs.append((scenario, method, i))
+                continue
             try:
                 old = json.loads(path.read_text())
-            except (OSError, ValueError):
-                old = None
-            if old is not None and not old.get("error"):
+            except (OSError, ValueError) as e:
+                old, why = None, f"unreadable ({type(e).__name__})"
+            else:
+                try:
+                    why = reusable(old, scenario, method, i, trusted)
+                except ForeignRunError as e:
+                    raise ValueError(f"{path}: {e}") from None
+            if why is None:
                 summaries[method][i] = old
             else:
+                if why != RAISED:
+                    _log.warning("hrc: warning: %s: %s; the run is made again", path, why)
                 jobs.append((scenario, method, i))
+    if not trusted:  # after the check: a refused folder gets no manifest vouching for it
+        manifest.parent.mkdir(parents=True, exist_ok=True)
+        manifest.write_text(json.dumps({"scenario": text}, indent=1) + "\n")
     resumed = sum(s is not None for ss in summaries.values() for s in ss)
     total = resumed + len(jobs)
     failed = sum(not s.get("success") for ss in summaries.values() for s in ss if s)

@@ -36,6 +36,7 @@ from systems.reach_surrogate import (
     ReachSurrogateNet,
     make_inputs,
 )
+from systems.surrogate_card import SurrogateCard, file_sha256
 
 SETTLE_DISTANCE = 0.01  # m: the hand has settled once it stays this close to its final point
 TEST_FRACTION = 0.2
@@ -59,14 +60,6 @@ def load_dataset(path) -> dict[str, np.ndarray]:
     """The dataset's arrays (see ``diagrams/dataset.py``)."""
     with np.load(path, allow_pickle=False) as data:
         return {k: data[k] for k in data.files}
-
-
-def file_sha256(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def dataset_inputs(data: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -138,8 +131,11 @@ def _grid_card(data: dict) -> dict:
     }
 
 
-def make_card(data, data_path, config, n_train, n_test, test_errors, train_errors, wall) -> dict:
-    """The JSON card: data, split, training, test errors, person, start region and grid."""
+def make_card(
+    data, data_path, config, n_train, n_test, test_errors, train_errors, wall, weights_sha256
+) -> dict:
+    """The JSON card: the model (with the sha256 of its weights file), data, split, training,
+    test errors, person, start region and grid."""
     X = np.asarray(data.get("X_W_base", np.eye(4)), dtype=float)
     return {
         "model": {
@@ -150,6 +146,7 @@ def make_card(data, data_path, config, n_train, n_test, test_errors, train_error
             "activation": config.activation,
             "normalisation": "standardised inputs; outputs relative to the start, standardised",
             "weights": WEIGHTS_FILE,
+            "weights_sha256": weights_sha256,
             "torch": torch.__version__,
         },
         "dataset": {
@@ -249,7 +246,16 @@ def train_surrogate(
     torch.save(net.state_dict(), out_dir / WEIGHTS_FILE)
     wall = time.perf_counter() - t0
     card = make_card(
-        data, data_path, config, len(train_idx), len(test_idx), test_errors, train_errors, wall
+        data,
+        data_path,
+        config,
+        len(train_idx),
+        len(test_idx),
+        test_errors,
+        train_errors,
+        wall,
+        file_sha256(out_dir / WEIGHTS_FILE),
     )
+    SurrogateCard(card, str(out_dir / CARD_FILE))  # the loader's checks hold for what is written
     (out_dir / CARD_FILE).write_text(json.dumps(card, indent=1) + "\n")
     return card

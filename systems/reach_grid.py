@@ -28,8 +28,10 @@ from __future__ import annotations
 import dataclasses as dc
 import functools
 import hashlib
+import logging
 import os
 import pathlib
+import zipfile
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -41,6 +43,7 @@ DEFAULT_SPACING = 0.01  # m
 IK_TOLERANCE = 0.005  # m: as the scenario's reachability checks
 COARSE_FACTOR = 4  # coarse IK lattice step, in cells
 _MASK_VERSION = 1  # bump when the mask's definition changes (invalidates the cache)
+_log = logging.getLogger(__name__)  # unconfigured: Python prints its warnings as bare lines
 
 
 def _search_box(height: float) -> tuple[np.ndarray, np.ndarray]:
@@ -106,18 +109,35 @@ def reachable_mask(
     """(origin index (2,), mask (nx, ny)): base-frame cells at height ``z`` the hand reaches.
 
     Cell (i, j) is centred at ``(origin + (i, j)) * spacing``. Computed by IK once and cached
-    on disk (about 3,000 IK calls, 10 s, for 1 cm cells); later calls load the file.
+    on disk (about 3,000 IK calls, 10 s, for 1 cm cells); later calls load the file. A cache
+    file that cannot be read or holds no valid mask is computed again, with a warning line.
     """
     height, z, spacing = float(height), float(z), float(spacing)
     path = _cache_path(height, z, spacing)
     if path.exists():
-        with np.load(path) as data:
-            return data["origin"], data["mask"]
+        try:
+            return _load_mask(path)
+        except ValueError as e:
+            _log.warning("hrc: warning: %s: %s; the reach grid is computed again", path, e)
     origin, mask, calls = _compute_mask(height, z, spacing)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
     np.savez_compressed(tmp, origin=origin, mask=mask, ik_calls=calls)
     os.replace(tmp, path)
+    return origin, mask
+
+
+def _load_mask(path: pathlib.Path) -> tuple[np.ndarray, np.ndarray]:
+    """(origin, mask) of a cache file; ValueError saying what is wrong with it."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            origin, mask = data["origin"], data["mask"]
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        raise ValueError(f"damaged cache file ({type(e).__name__}: {e})") from None
+    if origin.shape != (2,) or origin.dtype.kind != "i":
+        raise ValueError(f"damaged cache file (origin {origin.dtype} {origin.shape})")
+    if mask.ndim != 2 or mask.dtype != bool or not mask.any():
+        raise ValueError(f"damaged cache file (mask {mask.dtype} {mask.shape}, none set)")
     return origin, mask
 
 

@@ -21,8 +21,8 @@ The shipped model lives in ``models/surrogate/`` (:func:`load_surrogate`).
 
 from __future__ import annotations
 
-import json
 import pathlib
+import pickle
 
 import numpy as np
 import torch
@@ -30,11 +30,15 @@ from pydrake.math import RigidTransform
 
 from models import SURROGATE_DIR
 from systems.surrogate_card import (  # noqa: F401 (the card is part of this module's API)
+    ACTIVATION_NAMES,
     CARD_FILE,
     N_SAMPLES,
     WEIGHTS_FILE,
     SurrogateCard,
     SurrogateCoverageError,
+    SurrogateFileError,
+    check_weights,
+    read_card,
 )
 
 N_OUTPUTS = 3 * N_SAMPLES
@@ -42,7 +46,10 @@ INPUT_NAMES = ("start_x", "start_y", "start_z", "target_x", "target_y", "target_
 HIDDEN = (32, 64)  # the paper's hidden sizes
 ACTIVATIONS = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "silu": torch.nn.SiLU}
 OUTPUT_STD_FLOOR = 1e-3  # m: the smallest output spread used for normalisation
-
+# The load-time self-check: from the card's start-region centre, every reach to a trained grid
+# cell must end this close to its target (the dataset keeps only reaches ending within 3 cm;
+# the shipped weights end within 0.6 cm, a changed activation or other weights 5-20 cm away).
+SELF_CHECK_DISTANCE = 0.03  # m
 
 
 class ReachSurrogateNet(torch.nn.Module):
@@ -111,15 +118,68 @@ class ReachSurrogate:
 
     @classmethod
     def load(cls, folder=None) -> ReachSurrogate:
-        """Loads ``surrogate.pt`` (a ``state_dict``) and ``card.json`` from ``folder``."""
+        """Loads ``surrogate.pt`` (a ``state_dict``) and ``card.json`` from ``folder``.
+
+        Raises :class:`SurrogateFileError` (one line naming the file) for a missing, damaged
+        or malformed card, weights whose sha256 is not the card's, weights torch cannot read
+        as a plain ``state_dict`` (``weights_only``: no pickled code runs), sizes other than
+        the card's, non-finite values, or a network whose reaches do not end at their targets
+        (:meth:`self_check`: the card's activation or sizes do not fit the weights).
+        """
         folder = pathlib.Path(folder) if folder is not None else SURROGATE_DIR
-        card = SurrogateCard(json.loads((folder / CARD_FILE).read_text()))
-        net = ReachSurrogateNet(
-            tuple(card.data["model"]["hidden"]), card.data["model"]["activation"]
-        )
-        state = torch.load(folder / WEIGHTS_FILE, weights_only=True, map_location="cpu")
+        card = read_card(folder)
+        path = check_weights(folder, card)
+        try:
+            state = torch.load(path, weights_only=True, map_location="cpu")
+        except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError) as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise SurrogateFileError(f"{path}: not a loadable state_dict ({first})") from None
+        net = ReachSurrogateNet(card.hidden, card.activation)
+        if not isinstance(state, dict) or set(state) != set(net.state_dict()):
+            keys = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise SurrogateFileError(
+                f"{path}: holds {keys}, not the state_dict of the card's network "
+                f"({sorted(net.state_dict())})"
+            )
+        for key, value in state.items():
+            expected = net.state_dict()[key].shape
+            if not isinstance(value, torch.Tensor) or value.shape != expected:
+                shape = tuple(value.shape) if isinstance(value, torch.Tensor) else type(value)
+                raise SurrogateFileError(
+                    f"{path}: {key} has shape {shape}, the card's network (model.hidden "
+                    f"{list(card.hidden)} in {card.path}) needs {tuple(expected)}"
+                )
+            if not torch.isfinite(value).all():
+                raise SurrogateFileError(f"{path}: {key} holds NaN or infinite values")
         net.load_state_dict(state)
-        return cls(net, card)
+        surrogate = cls(net, card)
+        surrogate.self_check(str(path))
+        return surrogate
+
+    def self_check(self, source: str = WEIGHTS_FILE) -> None:
+        """Raises :class:`SurrogateFileError` unless every reach from the start-region centre to
+        a trained grid cell, at the shortest, middle and longest duration, ends within
+        :data:`SELF_CHECK_DISTANCE` of its target."""
+        card = self.card
+        ij = np.argwhere(card.grid_mask) + card.grid_origin
+        cells = np.concatenate([ij * card.spacing, np.full((len(ij), 1), card.grasp_z)], axis=1)
+        lo, hi = card.duration_range
+        worst, where = 0.0, None
+        for d in (lo, 0.5 * (lo + hi), hi):
+            end = self.trajectories(card.start_centre, cells, d)[:, -1]
+            miss = np.linalg.norm(end - cells, axis=1)
+            miss[~np.isfinite(miss)] = np.inf
+            k = int(np.argmax(miss))
+            if len(miss) and miss[k] > worst:
+                worst, where = float(miss[k]), (cells[k], d)
+        if worst > SELF_CHECK_DISTANCE:
+            cell, d = where
+            raise SurrogateFileError(
+                f"{source}: the network's reach to {np.round(cell, 3).tolist()} (base frame, "
+                f"{d:.2f} s) ends {100 * worst:.1f} cm from it (at most "
+                f"{100 * SELF_CHECK_DISTANCE:.0f} cm): the weights do not fit the card's "
+                f"activation {card.activation!r} and sizes in {card.path}"
+            )
 
     def trajectories(self, starts, targets, durations) -> np.ndarray:
         """``(B, 90, 3)`` base-frame hand positions (float64) for base-frame inputs."""

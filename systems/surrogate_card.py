@@ -1,24 +1,138 @@
 """A trained surrogate's card (``card.json`` beside its weights): what it covers, without torch.
 
 The card says which person (height), grid (cells at the grasp height), start region and
-durations the surrogate was trained for; :class:`SurrogateCoverageError` names what it does not
-cover. Scenario validation reads cards through this module, so checking a scenario loads no
+durations the surrogate was trained for, the network's sizes and activation, and the sha256 of
+the weights file it describes (``model.weights_sha256``); :class:`SurrogateCoverageError` names
+what it does not cover. A card is checked field by field when it is made
+(:class:`SurrogateCard`), and :func:`check_weights` compares the weights file with its hash, so
+a damaged or mismatched file is one line (:class:`SurrogateFileError`) naming the file and what
+is wrong. Scenario validation reads cards through this module, so checking a scenario loads no
 network.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import hashlib
+import json
+import math
+import pathlib
 
 import numpy as np
 
 N_SAMPLES = 90  # points of a surrogate trajectory: 3 s at 30 Hz (as systems.human_arm_generator)
 WEIGHTS_FILE = "surrogate.pt"
 CARD_FILE = "card.json"
+ACTIVATION_NAMES = ("relu", "silu", "tanh")  # systems.reach_surrogate.ACTIVATIONS' keys
 
 
 class SurrogateCoverageError(ValueError):
     """A person, grid or start the shipped surrogate was not trained for."""
+
+
+class SurrogateFileError(SurrogateCoverageError):
+    """A surrogate folder whose weights or card are missing, damaged or do not belong together
+    (the surrogate cannot serve, as for a coverage error); the message names the file."""
+
+
+def file_sha256(path) -> str:
+    """The sha256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _numbers(value, n: int | None = None) -> bool:
+    """Whether ``value`` is a list of finite numbers (of length ``n``)."""
+    return (
+        isinstance(value, list)
+        and (n is None or len(value) == n)
+        and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
+            for v in value
+        )
+    )
+
+
+def _number(value) -> bool:
+    return _numbers([value])
+
+
+def card_problem(data) -> str | None:
+    """What is wrong with a card's fields (the first problem found), or None."""
+    if not isinstance(data, dict):
+        return f"must be a JSON object, got a {type(data).__name__}"
+    checks = {
+        "model": lambda v: isinstance(v, dict),
+        "person": lambda v: isinstance(v, dict),
+        "start_region": lambda v: isinstance(v, dict),
+        "nuisance": lambda v: isinstance(v, dict),
+        "grid": lambda v: isinstance(v, dict),
+    }
+    for key, ok in checks.items():
+        if key not in data:
+            return f"no '{key}' section"
+        if not ok(data[key]):
+            return f"{key}: must be an object"
+    model = data["model"]
+    hidden = model.get("hidden")
+    if not (
+        isinstance(hidden, list)
+        and len(hidden) == 2
+        and all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden)
+    ):
+        return f"model.hidden: must be two positive layer sizes, got {hidden!r}"
+    if model.get("activation") not in ACTIVATION_NAMES:
+        return (
+            f"model.activation: must be one of {', '.join(ACTIVATION_NAMES)}, "
+            f"got {model.get('activation')!r}"
+        )
+    sha = model.get("weights_sha256")
+    if not (isinstance(sha, str) and len(sha) == 64 and all(c in "0123456789abcdef" for c in sha)):
+        return (
+            f"model.weights_sha256: must be the 64 hex digits of the sha256 of {WEIGHTS_FILE} "
+            f"(hrc train-surrogate writes it), got {sha!r}"
+        )
+    height = data["person"].get("height")
+    if not (_number(height) and height > 0):
+        return f"person.height: must be a positive number, got {height!r}"
+    region = data["start_region"]
+    for key in ("centre", "half_widths"):
+        if not _numbers(region.get(key), 3):
+            return f"start_region.{key}: must be three finite numbers, got {region.get(key)!r}"
+    if min(region["half_widths"]) <= 0:
+        return f"start_region.half_widths: must be positive, got {region['half_widths']}"
+    durations = data["nuisance"].get("duration_range")
+    if not (_numbers(durations, 2) and 0 < durations[0] <= durations[1]):
+        return f"nuisance.duration_range: must be [low, high] s with 0 < low <= high, got {durations!r}"
+    return _grid_problem(data["grid"])
+
+
+def _grid_problem(grid: dict) -> str | None:
+    for key in ("spacing", "z"):
+        if not _number(grid.get(key)) or (key == "spacing" and grid[key] <= 0):
+            return f"grid.{key}: must be a {'positive ' if key == 'spacing' else ''}number, got {grid.get(key)!r}"
+    for key in ("origin", "shape"):
+        v = grid.get(key)
+        if not (_numbers(v, 2) and all(isinstance(x, int) for x in v)):
+            return f"grid.{key}: must be two integers, got {v!r}"
+    if min(grid["shape"]) < 1:
+        return f"grid.shape: must be positive, got {grid['shape']}"
+    bits = grid.get("mask_packbits_hex")
+    need = -(-grid["shape"][0] * grid["shape"][1] // 8)
+    try:
+        ok = isinstance(bits, str) and len(bytes.fromhex(bits)) == need
+    except ValueError:
+        ok = False
+    if not ok:
+        return (
+            f"grid.mask_packbits_hex: must be {need} bytes in hex (the packed mask of grid.shape)"
+        )
+    if not (isinstance(grid.get("n_cells"), int) and grid["n_cells"] >= 1):
+        return f"grid.n_cells: must be a positive integer, got {grid.get('n_cells')!r}"
+    return None
 
 
 @dc.dataclass(frozen=True)
@@ -26,6 +140,24 @@ class SurrogateCard:
     """What a trained surrogate is for and how good it is (the JSON card beside the weights)."""
 
     data: dict  # raw card fields (see diagrams/train_surrogate.py)
+    path: str = CARD_FILE  # where the card was read (named in its errors)
+
+    def __post_init__(self):
+        problem = card_problem(self.data)
+        if problem is not None:
+            raise SurrogateFileError(f"{self.path}: {problem}")
+
+    @property
+    def weights_sha256(self) -> str:
+        return self.data["model"]["weights_sha256"]
+
+    @property
+    def hidden(self) -> tuple[int, ...]:
+        return tuple(self.data["model"]["hidden"])
+
+    @property
+    def activation(self) -> str:
+        return self.data["model"]["activation"]
 
     @property
     def height(self) -> float:
@@ -100,3 +232,48 @@ class SurrogateCard:
         """How far (m, the largest axis) a base-frame start lies outside the start region."""
         d = np.abs(np.asarray(start_base, dtype=float) - self.start_centre)
         return float(np.max(np.maximum(d - self.start_half_widths, 0.0)))
+
+
+def read_card(folder) -> SurrogateCard:
+    """The checked card of the surrogate in ``folder``; :class:`SurrogateFileError` when it is
+    missing, unreadable, not JSON or a field is wrong."""
+    path = pathlib.Path(folder) / CARD_FILE
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise SurrogateFileError(
+            f"{path}: no such file (a surrogate folder holds its card)"
+        ) from None
+    except (OSError, UnicodeDecodeError) as e:
+        raise SurrogateFileError(f"{path}: cannot be read ({type(e).__name__}: {e})") from None
+    if not text.strip():
+        raise SurrogateFileError(f"{path}: empty file (expected the surrogate's JSON card)")
+    try:
+        data = json.loads(text)
+    except ValueError as e:
+        raise SurrogateFileError(f"{path}: not valid JSON ({e})") from None
+    return SurrogateCard(data, str(path))
+
+
+def check_weights(folder, card: SurrogateCard) -> pathlib.Path:
+    """The weights file of ``folder``, checked against the card's sha256; returns its path."""
+    path = pathlib.Path(folder) / WEIGHTS_FILE
+    if not path.is_file():
+        raise SurrogateFileError(f"{path}: no such file (a surrogate folder holds its weights)")
+    if path.stat().st_size == 0:
+        raise SurrogateFileError(f"{path}: empty file (expected the surrogate's weights)")
+    digest = file_sha256(path)
+    if digest != card.weights_sha256:
+        raise SurrogateFileError(
+            f"{path}: sha256 {digest[:12]}... differs from the card's model.weights_sha256 "
+            f"{card.weights_sha256[:12]}...: these are not the weights the card describes "
+            "(retrain with hrc train-surrogate, or restore the file)"
+        )
+    return path
+
+
+def check_folder(folder) -> SurrogateCard:
+    """The card of ``folder`` after checking it and its weights' hash (no network is loaded)."""
+    card = read_card(folder)
+    check_weights(folder, card)
+    return card
