@@ -13,7 +13,12 @@ up, +x from the person's end towards the robot's, metres and seconds):
 
 Rows with an empty or NaN value are allowed and skipped. Output ``probs.csv``: one row per
 observed (valid) frame: ``reach`` (if given), ``t``, then one column per cube (named as in
-``cubes.csv``), summing to 1. The estimator is the scenario's grid ABC run by the simulation's
+``cubes.csv``) and ``none`` (the target is no listed cube), summing to 1.
+
+Plausibility (:func:`check_scene`): a hand position or cube farther from the person's base (on
+the floor between the feet) than their height cannot be in this scene (other units or another
+frame) and is refused, naming the line; a cube outside the person's reach grid is warned about
+(it can be the target only through cells within ``object_radius`` of it). The estimator is the scenario's grid ABC run by the simulation's
 loop (:class:`systems.reach_tracker.ReachTracker`: onset detection, first inference, replay,
 running sums) with the scenario's prior mixture: proximity from the person's placement, gaze
 from the rays of the last ``gaze_window`` s (:func:`systems.priors.in_gaze_window`), objects
@@ -23,6 +28,7 @@ from ``cubes.csv`` (confidence 1).
 from __future__ import annotations
 
 import csv
+import logging
 import math
 import pathlib
 
@@ -33,9 +39,65 @@ from systems.posterior import Posterior, cube_probabilities
 from systems.priors import grid_log_weights, in_gaze_window, make_mixture
 from systems.reach_surrogate import SurrogateCoverageError
 
+_log = logging.getLogger(__name__)  # unconfigured: Python prints its warnings as bare lines
+NONE_COLUMN = "none"  # probs.csv's column of "no listed cube"
+
 
 class InputError(ValueError):
     """A malformed input file; the message names the file, the line and the problem."""
+
+
+def person_base_world(scenario) -> np.ndarray:
+    """(3,) the person's base (floor between the feet) in the world, m."""
+    h = scenario.human
+    return np.array([h.base_xy[0], h.base_xy[1], -scenario.scene.table_height], dtype=float)
+
+
+def implausible(scenario, points) -> np.ndarray:
+    """Which world points ``(n, 3)`` lie farther from the person's base than their height (no
+    hand or reachable object of this scene can: a sign of other units or another frame)."""
+    d = np.linalg.norm(np.asarray(points, dtype=float) - person_base_world(scenario), axis=1)
+    return d > float(scenario.human.height)
+
+
+def _far(scenario, what: str, point) -> str:
+    d = float(np.linalg.norm(np.asarray(point) - person_base_world(scenario)))
+    return (
+        f"{what} at ({', '.join(f'{v:.4g}' for v in point)}) lies {d:.4g} m from the person's "
+        f"base, more than their height ({scenario.human.height:.2f} m): positions must be in "
+        "metres, in the world frame (origin at the centre of the table top)"
+    )
+
+
+def check_scene(scenario, trajectory, lines, source, names, cubes_xyz, cubes_source) -> None:
+    """Refuses hand rows and cubes outside the scene (:func:`implausible`), naming the first."""
+    bad = np.flatnonzero(implausible(scenario, trajectory[:, 1:4]))
+    if len(bad):
+        i = bad[0]
+        raise InputError(
+            f"{source}: line {lines[i]}: "
+            + _far(scenario, "the hand", trajectory[i, 1:4])
+            + f" ({len(bad)} of {len(trajectory)} rows)"
+        )
+    for name, c in zip(names, np.asarray(cubes_xyz, dtype=float), strict=True):
+        if name == NONE_COLUMN:
+            raise InputError(f"{cubes_source}: cube name {name!r} is reserved (probs.csv's column)")
+        if implausible(scenario, c[None])[0]:
+            raise InputError(f"{cubes_source}: " + _far(scenario, f"cube {name!r}", c))
+
+
+def warn_off_grid(names, cubes_xyz, cells, cubes_source) -> None:
+    """One warning line per cube lying off the reach grid (world cell centres ``cells``)."""
+    gaps = np.linalg.norm(cells[1:] - cells[0], axis=1)
+    spacing = float(gaps.min()) if len(gaps) else 0.0  # the grid's cell size
+    for name, c in zip(names, np.asarray(cubes_xyz, dtype=float), strict=True):
+        d = np.linalg.norm(cells - c, axis=1).min()
+        if d > spacing:  # beyond the cells next to it: not on the grid
+            _log.warning(
+                "hrc: warning: %s: cube %r at (%s) lies %.1f cm from the person's reach grid: "
+                "it can be the target only through grid cells within estimator.object_radius",
+                cubes_source, name, ", ".join(f"{v:.4g}" for v in c), 100 * d,
+            )  # fmt: skip
 
 
 def _read_rows(path, required: tuple[str, ...], optional: tuple[str, ...] = ()):
@@ -179,16 +241,21 @@ class Predictor:
 
 
 def predict(scenario, trajectory, cubes_xyz, gaze=None, reach=None, gaze_reach=None,
-            source="reach.csv"):  # fmt: skip
-    """Per-frame cube probabilities ``(n, m)`` for valid trajectory rows ``(n, 4)`` [t,x,y,z].
+            source="reach.csv", lines=None, names=None, cubes_source="cubes.csv"):  # fmt: skip
+    """Per-frame cube probabilities ``(n, m)`` for valid trajectory rows ``(n, 4)`` [t,x,y,z]
+    (a row of zeros: no listed cube is the target, :func:`systems.posterior.cube_probabilities`).
 
-    ``gaze``: ``(g, 7)`` rows [t, ox, oy, oz, dx, dy, dz]; ``reach``/``gaze_reach``: ids.
+    ``gaze``: ``(g, 7)`` rows [t, ox, oy, oz, dx, dy, dz]; ``reach``/``gaze_reach``: ids;
+    ``lines``: the rows' line numbers in ``source`` and ``names`` the cubes', for messages.
     """
-    predictor = Predictor(scenario)
-    rate = predictor.rate
     t = trajectory[:, 0]
+    lines = np.arange(1, len(t) + 1) if lines is None else lines
+    names = [f"#{i}" for i in range(len(cubes_xyz))] if names is None else names
+    check_scene(scenario, trajectory, lines, source, names, cubes_xyz, cubes_source)
+    predictor = Predictor(scenario)
+    warn_off_grid(names, cubes_xyz, predictor.abc.cells, cubes_source)
+    rate = predictor.rate
     out = np.zeros((len(trajectory), len(cubes_xyz)))
-    lines = np.arange(len(t))
     for rid, idx in _split_reaches(source, t, reach, lines):
         times = t[idx]
         k = np.rint((times - times[0]) * rate).astype(int)
@@ -237,13 +304,17 @@ def predict_files(scenario, trajectory_csv, cubes_csv, gaze_csv=None, out_csv="p
             raise InputError(
                 f"{gaze_csv}: the trajectory has a reach column; the gaze needs one too"
             )
-    probs = predict(scenario, traj, cubes, gaze, reach, gaze_reach, str(trajectory_csv))
+    probs = predict(
+        scenario, traj, cubes, gaze, reach, gaze_reach, str(trajectory_csv), lines, names,
+        str(cubes_csv),
+    )  # fmt: skip
     out = pathlib.Path(out_csv)
     out.parent.mkdir(parents=True, exist_ok=True)
     with out.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow((["reach"] if reach is not None else []) + ["t", *names])
+        w.writerow((["reach"] if reach is not None else []) + ["t", *names, NONE_COLUMN])
         for i in range(len(traj)):
             lead = [f"{reach[i]:g}"] if reach is not None else []
-            w.writerow(lead + [f"{traj[i, 0]:.6g}"] + [f"{p:.6f}" for p in probs[i]])
+            none = max(0.0, 1.0 - float(probs[i].sum()))
+            w.writerow(lead + [f"{traj[i, 0]:.6g}"] + [f"{p:.6f}" for p in [*probs[i], none]])
     return len(traj)

@@ -17,6 +17,10 @@ import numba
 import numpy as np
 
 DEFAULT_OBJECT_RADIUS = 0.05  # m: a cell's mass goes to the nearest object this close
+# m: the nearest-cube fallback of cube_probabilities names a cube only this close (x-y) to the
+# MAP cell; farther, no cube is the target. Cubes rest on a grid of reachable 1 cm cells, so a
+# MAP cell this far from every cube says the reach goes to none of them.
+FALLBACK_DISTANCE = 0.15
 
 
 @numba.njit(cache=True, nogil=True)
@@ -144,14 +148,20 @@ class ObjectProbabilities:
         return self.per_object / s if s > 0 else np.zeros_like(self.per_object)
 
 
-def cube_probabilities(weights, cells, cubes, radius: float, map_cell=None) -> np.ndarray:
+def cube_probabilities(
+    weights, cells, cubes, radius: float, map_cell=None, limit: float = FALLBACK_DISTANCE
+) -> np.ndarray:
     """Per-cube probabilities ``(m,)`` from cell weights: each cell's mass to the nearest cube
     within ``radius`` (m), renormalised over the cubes; when no cube has mass, all on the cube
-    nearest (x-y) the MAP cell (``map_cell``; None: the heaviest cell)."""
+    nearest (x-y) the MAP cell (``map_cell``; None: the heaviest cell) if it lies within
+    ``limit`` (m) of it, else none (every entry 0: the target is no listed cube)."""
     cubes = np.asarray(cubes, dtype=float)
     probs = ObjectProbabilities.from_weights(weights, cells, cubes, radius).normalised()
     if probs.sum() <= 0:
         probs = np.zeros(len(cubes))
         ref = cells[int(np.argmax(weights))] if map_cell is None else map_cell
-        probs[int(np.argmin(np.sum((cubes[:, :2] - ref[:2]) ** 2, axis=1)))] = 1.0
+        d2 = np.sum((cubes[:, :2] - np.asarray(ref)[:2]) ** 2, axis=1)
+        k = int(np.argmin(d2))
+        if d2[k] <= limit * limit:
+            probs[k] = 1.0
     return probs
