@@ -178,7 +178,8 @@ class ReachSurrogate:
                 f"{source}: the network's reach to {np.round(cell, 3).tolist()} (base frame, "
                 f"{d:.2f} s) ends {100 * worst:.1f} cm from it (at most "
                 f"{100 * SELF_CHECK_DISTANCE:.0f} cm): the weights do not fit the card's "
-                f"activation {card.activation!r} and sizes in {card.path}"
+                f"activation {card.activation!r} and sizes in {card.path}, or the network is "
+                "not trained"
             )
 
     def trajectories(self, starts, targets, durations) -> np.ndarray:

@@ -1,5 +1,6 @@
 """The reach dataset: named arrays, seeded draws, exclusion of misses, resumable chunks, CLI."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -68,7 +69,13 @@ def test_an_interrupted_run_keeps_its_chunks_and_resumes(scenario, tmp_path):
             scenario, 24, tmp_path / "b.npz", 1, 0, 8, interrupt_after_first_chunk
         )
     assert not (tmp_path / "b.npz").exists()
-    assert len(list(dataset.chunk_dir(tmp_path / "b.npz").glob("chunk_*.npz"))) == 1
+    chunks = list(dataset.chunk_dir(tmp_path / "b.npz").glob("chunk_*.npz"))
+    assert len(chunks) == 1
+    with np.load(chunks[0]) as c:  # a chunk records which chunk of which dataset it is
+        k = int(chunks[0].stem.split("_")[1])
+        assert int(c["chunk_index"]) == k
+        spec = dataset.dataset_spec(scenario, 24, 0, 8)
+        assert json.loads(str(c["fingerprint"])) == json.loads(json.dumps(spec.fingerprint()))
     resumed = dataset.generate_dataset(scenario, 24, tmp_path / "b.npz", workers=1, chunk_size=8)
     assert (resumed.resumed_chunks, resumed.computed_chunks) == (1, 2)
     assert whole.valid == resumed.valid

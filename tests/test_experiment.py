@@ -12,6 +12,7 @@ from scripts import run_hrc
 
 from diagrams import dataset, methods, statistics, table
 from diagrams import experiment as ex
+from diagrams.collaboration import scenario_sha256
 from diagrams.figures import plot_phase_diagram
 from diagrams.scenario import Hold, ScenarioError, SoloRobot, load_scenario
 
@@ -73,6 +74,8 @@ def test_experiment_writes_the_table_and_the_figure_with_every_method(experiment
         for i in range(RUNS):
             summary = json.loads(ex.run_path(out, method, i).read_text())
             assert (summary["run"], summary["seed"], summary["method"]) == (i, i, method)
+            run_scenario = ex.run_scenario(load_scenario(SCENARIO), method, i)
+            assert summary["scenario_sha256"] == scenario_sha256(run_scenario)
             assert summary["cubes_in_box"] == 4
     text = (out / "table1.md").read_text()
     for method in METHODS:

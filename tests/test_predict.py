@@ -54,7 +54,9 @@ def test_predict_writes_one_row_per_valid_frame_summing_to_one_and_finds_the_tar
     args += [str(folder / "cubes.csv"), "--gaze", str(folder / "gaze.csv"), "--out", str(out)]
     assert main(args) == 0
     header, data = read_probs(out)
-    assert header[:2] == ["reach", "t"] and header[2:] == [f"cube_{i:02d}" for i in range(16)]
+    assert header[:2] == ["reach", "t"] and header[-1] == "none"
+    assert header[2:-1] == [f"cube_{i:02d}" for i in range(16)]
+    np.testing.assert_array_equal(data[:, -1], 0.0)  # every reach goes to a listed cube
     valid = sum(int(np.all(np.isfinite(rec.mocap), axis=1).sum()) for rec in records)
     assert len(data) == valid  # dropouts (NaN rows) are skipped
     np.testing.assert_allclose(data[:, 2:].sum(axis=1), 1.0, atol=1e-5)

@@ -1,5 +1,6 @@
 """The reach surrogate: folding, training, the shipped weights and card, coverage checks."""
 
+import hashlib
 import json
 
 import numpy as np
@@ -12,6 +13,8 @@ from diagrams.train_surrogate import TrainConfig, errors, settle_index, train_su
 from systems.grid_abc import default_grid
 from systems.human_arm_generator import SAMPLE_RATE, HumanArmCore, minimum_jerk
 from systems.reach_surrogate import (
+    ACTIVATION_NAMES,
+    ACTIVATIONS,
     FoldedSurrogate,
     ReachSurrogate,
     ReachSurrogateNet,
@@ -85,10 +88,17 @@ def test_training_writes_weights_loadable_with_weights_only_and_a_card(tmp_path)
     assert on_disk["dataset"]["size"] == 300
     assert (on_disk["split"]["train"], on_disk["split"]["test"]) == (240, 60)
     assert on_disk["grid"]["n_cells"] == len(cells)
+    digest = hashlib.sha256((tmp_path / "s" / "surrogate.pt").read_bytes()).hexdigest()
+    assert on_disk["model"]["weights_sha256"] == digest  # the loader checks the weights by it
     assert card["mean_error_cm"] < 3.0  # a short run on 240 reaches still learns the shape
     model = ReachSurrogate.load(tmp_path / "s")
     assert model.card.uncovered(cells).sum() == 0
     assert model.card.uncovered(cells + [0.5, 0.0, 0.0]).all()
+
+
+def test_the_cards_activation_names_are_the_networks():
+    # The card's module keeps its own list so that validation imports no torch; they must agree.
+    assert tuple(sorted(ACTIVATIONS)) == ACTIVATION_NAMES
 
 
 def test_errors_count_only_the_moving_part_as_moving():
