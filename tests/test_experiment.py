@@ -142,8 +142,10 @@ def test_an_exception_becomes_a_failed_summary_with_its_traceback():
     assert (summary["success"], summary["run"], summary["seed"]) == (False, 3, 3)
     assert summary["error"] and "ScenarioError" in summary["failure"]
     assert list(summary) == ["method", "seed", "success", "T", "failure", "error", "run"] + [
-        "layout_seed"
+        "layout_seed",
+        "scenario_sha256",  # the run's own scenario, so a resume knows what the run was made for
     ]
+    assert summary["scenario_sha256"] == scenario_sha256(ex.run_scenario(scenario, "solo_robot", 3))
     assert "robot.tcp_speed" in result.traceback and "Traceback" in result.traceback
 
 
