@@ -15,14 +15,17 @@ Rows with an empty or NaN value are allowed and skipped. Output ``probs.csv``: o
 observed (valid) frame: ``reach`` (if given), ``t``, then one column per cube (named as in
 ``cubes.csv``) and ``none`` (the target is no listed cube), summing to 1.
 
-Plausibility (:func:`check_scene`): a hand position or cube farther from the person's base (on
-the floor between the feet) than their height cannot be in this scene (other units or another
-frame) and is refused, naming the line; a cube outside the person's reach grid is warned about
-(it can be the target only through cells within ``object_radius`` of it). The estimator is the scenario's grid ABC run by the simulation's
-loop (:class:`systems.reach_tracker.ReachTracker`: onset detection, first inference, replay,
-running sums) with the scenario's prior mixture: proximity from the person's placement, gaze
-from the rays of the last ``gaze_window`` s (:func:`systems.priors.in_gaze_window`), objects
-from ``cubes.csv`` (confidence 1).
+Plausibility (:func:`check_scene`): a hand position or cube farther (horizontally) from the
+person's feet than their height, below the floor or above 1.5 times their height cannot be in
+this scene (other units or another frame) and is refused, naming the line; a cube outside the
+person's reach grid is warned about (it can be the target only through cells within
+``object_radius`` of it).
+
+The estimator is the scenario's grid ABC run by the simulation's loop
+(:class:`systems.reach_tracker.ReachTracker`: onset detection, first inference, replay, running
+sums) with the scenario's prior mixture: proximity from the person's placement, gaze from the
+rays of the last ``gaze_window`` s (:func:`systems.priors.in_gaze_window`), objects from
+``cubes.csv`` (confidence 1).
 """
 
 from __future__ import annotations
@@ -53,19 +56,40 @@ def person_base_world(scenario) -> np.ndarray:
     return np.array([h.base_xy[0], h.base_xy[1], -scenario.scene.table_height], dtype=float)
 
 
+def _scene_problem(scenario, point) -> str | None:
+    """Why a world point cannot be a hand or a reachable object of this scene (None: it can).
+
+    Bounds no person reaches past: horizontally farther from their feet than their height,
+    below the floor, or higher above it than 1.5 times their height.
+    """
+    rel = np.asarray(point, dtype=float) - person_base_world(scenario)
+    height = float(scenario.human.height)
+    horizontal = float(np.hypot(rel[0], rel[1]))
+    if not np.all(np.isfinite(rel)):
+        return "is not finite"
+    if horizontal > height:
+        return (
+            f"lies {horizontal:.4g} m (horizontally) from the person's feet, more than their "
+            f"height ({height:.2f} m)"
+        )
+    if rel[2] < -0.05 or rel[2] > 1.5 * height:
+        return (
+            f"lies {rel[2]:.4g} m above the floor, outside [0, {1.5 * height:.2f}] m "
+            "(1.5 times the person's height)"
+        )
+    return None
+
+
 def implausible(scenario, points) -> np.ndarray:
-    """Which world points ``(n, 3)`` lie farther from the person's base than their height (no
-    hand or reachable object of this scene can: a sign of other units or another frame)."""
-    d = np.linalg.norm(np.asarray(points, dtype=float) - person_base_world(scenario), axis=1)
-    return d > float(scenario.human.height)
+    """Which world points ``(n, 3)`` no hand or reachable object of this scene can be at (a
+    sign of other units or another frame): :func:`_scene_problem`."""
+    return np.array([_scene_problem(scenario, p) is not None for p in np.atleast_2d(points)])
 
 
 def _far(scenario, what: str, point) -> str:
-    d = float(np.linalg.norm(np.asarray(point) - person_base_world(scenario)))
     return (
-        f"{what} at ({', '.join(f'{v:.4g}' for v in point)}) lies {d:.4g} m from the person's "
-        f"base, more than their height ({scenario.human.height:.2f} m): positions must be in "
-        "metres, in the world frame (origin at the centre of the table top)"
+        f"{what} at ({', '.join(f'{v:.4g}' for v in point)}) {_scene_problem(scenario, point)}: "
+        "positions must be in metres, in the world frame (origin at the centre of the table top)"
     )
 
 
