@@ -60,22 +60,21 @@ def _number(value) -> bool:
     return _numbers([value])
 
 
+def _short(value, limit: int = 60) -> str:
+    """``repr(value)``, cut to ``limit`` characters (a message stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def card_problem(data) -> str | None:
     """What is wrong with a card's fields (the first problem found), or None."""
     if not isinstance(data, dict):
         return f"must be a JSON object, got a {type(data).__name__}"
-    checks = {
-        "model": lambda v: isinstance(v, dict),
-        "person": lambda v: isinstance(v, dict),
-        "start_region": lambda v: isinstance(v, dict),
-        "nuisance": lambda v: isinstance(v, dict),
-        "grid": lambda v: isinstance(v, dict),
-    }
-    for key, ok in checks.items():
+    for key in ("model", "person", "start_region", "nuisance", "grid"):
         if key not in data:
             return f"no '{key}' section"
-        if not ok(data[key]):
-            return f"{key}: must be an object"
+        if not isinstance(data[key], dict):
+            return f"{key}: must be an object, got {_short(data[key])}"
     model = data["model"]
     hidden = model.get("hidden")
     if not (
@@ -83,41 +82,47 @@ def card_problem(data) -> str | None:
         and len(hidden) == 2
         and all(isinstance(h, int) and not isinstance(h, bool) and h >= 1 for h in hidden)
     ):
-        return f"model.hidden: must be two positive layer sizes, got {hidden!r}"
+        return f"model.hidden: must be two positive layer sizes, got {_short(hidden)}"
     if model.get("activation") not in ACTIVATION_NAMES:
         return (
             f"model.activation: must be one of {', '.join(ACTIVATION_NAMES)}, "
-            f"got {model.get('activation')!r}"
+            f"got {_short(model.get('activation'))}"
         )
     sha = model.get("weights_sha256")
     if not (isinstance(sha, str) and len(sha) == 64 and all(c in "0123456789abcdef" for c in sha)):
         return (
             f"model.weights_sha256: must be the 64 hex digits of the sha256 of {WEIGHTS_FILE} "
-            f"(hrc train-surrogate writes it), got {sha!r}"
+            f"(hrc train-surrogate writes it), got {_short(sha)}"
         )
     height = data["person"].get("height")
     if not (_number(height) and height > 0):
-        return f"person.height: must be a positive number, got {height!r}"
+        return f"person.height: must be a positive number, got {_short(height)}"
     region = data["start_region"]
     for key in ("centre", "half_widths"):
         if not _numbers(region.get(key), 3):
-            return f"start_region.{key}: must be three finite numbers, got {region.get(key)!r}"
+            return (
+                f"start_region.{key}: must be three finite numbers, got {_short(region.get(key))}"
+            )
     if min(region["half_widths"]) <= 0:
         return f"start_region.half_widths: must be positive, got {region['half_widths']}"
     durations = data["nuisance"].get("duration_range")
     if not (_numbers(durations, 2) and 0 < durations[0] <= durations[1]):
-        return f"nuisance.duration_range: must be [low, high] s with 0 < low <= high, got {durations!r}"
+        return (
+            "nuisance.duration_range: must be [low, high] s with 0 < low <= high, got "
+            f"{_short(durations)}"
+        )
     return _grid_problem(data["grid"])
 
 
 def _grid_problem(grid: dict) -> str | None:
     for key in ("spacing", "z"):
         if not _number(grid.get(key)) or (key == "spacing" and grid[key] <= 0):
-            return f"grid.{key}: must be a {'positive ' if key == 'spacing' else ''}number, got {grid.get(key)!r}"
+            kind = "positive number" if key == "spacing" else "number"
+            return f"grid.{key}: must be a {kind}, got {_short(grid.get(key))}"
     for key in ("origin", "shape"):
         v = grid.get(key)
         if not (_numbers(v, 2) and all(isinstance(x, int) for x in v)):
-            return f"grid.{key}: must be two integers, got {v!r}"
+            return f"grid.{key}: must be two integers, got {_short(v)}"
     if min(grid["shape"]) < 1:
         return f"grid.shape: must be positive, got {grid['shape']}"
     bits = grid.get("mask_packbits_hex")
@@ -131,7 +136,7 @@ def _grid_problem(grid: dict) -> str | None:
             f"grid.mask_packbits_hex: must be {need} bytes in hex (the packed mask of grid.shape)"
         )
     if not (isinstance(grid.get("n_cells"), int) and grid["n_cells"] >= 1):
-        return f"grid.n_cells: must be a positive integer, got {grid.get('n_cells')!r}"
+        return f"grid.n_cells: must be a positive integer, got {_short(grid.get('n_cells'))}"
     return None
 
 
