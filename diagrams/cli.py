@@ -1,18 +1,25 @@
 """The ``hrc`` command line: ``hrc simulate SCENARIO [...]``.
 
-Bad input (a missing file, an unknown field, an absurd value) ends the command with exit
-status 2 and a one-line reason per problem on stderr, never a traceback.
+Bad input (a missing file, an unknown field, an absurd value, an output that cannot be
+written) ends the command with exit status 2 and a one-line reason per problem on stderr, never
+a traceback, before any long work. SIGTERM is handled as SIGINT: workers stopped, a message,
+what is finished kept.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import math
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 from diagrams.errors import ScenarioError
 from diagrams.layout import LayoutError
+from diagrams.outputs import atomic_path, writable_file, writable_folder
 from diagrams.scenario import SCENARIOS_DIR, load_scenario
 
 
@@ -21,10 +28,16 @@ def _simulate(args) -> int:
 
     from diagrams.collaboration import make_meshcat, simulate
 
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ScenarioError(
+            f"--duration: must be a positive finite number of seconds, got {args.duration}"
+        )
+    if args.out:
+        writable_folder(args.out, "--out")
+    if args.html:
+        writable_file(args.html, "--html")
     scenario = load_scenario(args.scenario, args.set)
     duration = scenario.duration if args.duration is None else args.duration
-    if duration <= 0:
-        raise ScenarioError(f"--duration: must be positive, got {duration}")
     meshcat = None
     if args.meshcat:
         meshcat = make_meshcat()
@@ -41,8 +54,10 @@ def _simulate(args) -> int:
         bar.n = round(t, 3)
         bar.refresh()
 
-    result = simulate(scenario, duration, meshcat=meshcat, html=args.html, progress=progress)
-    bar.close()
+    with contextlib.ExitStack() as stack:  # the replay appears whole, or not at all
+        html = stack.enter_context(atomic_path(args.html)) if args.html else None
+        result = simulate(scenario, duration, meshcat=meshcat, html=html, progress=progress)
+        bar.close()
     summary = result.run_summary()
     summary.scenario = str(args.scenario)
     print(
@@ -73,7 +88,7 @@ def _dataset(args) -> int:
 
     if args.n < 1 or args.workers < 1 or args.chunk_size < 1:
         raise ScenarioError("--n, --workers and --chunk-size must be at least 1")
-
+    writable_file(args.out, "--out")
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
     bar = tqdm(total=args.n, unit="reach", disable=args.quiet or None)
 
@@ -115,6 +130,7 @@ def _experiment(args) -> int:
     if args.runs < 1 or args.workers < 1:
         raise ScenarioError("--runs and --workers must be at least 1")
     methods = ex.check_methods(args.methods.split(","))
+    writable_folder(args.out, "--out")
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
     bar = tqdm(total=args.runs * len(methods), unit="run", disable=args.quiet or None)
 
@@ -159,6 +175,7 @@ def _train_surrogate(args) -> int:
 
     from diagrams.train_surrogate import TrainConfig, train_surrogate
 
+    writable_folder(args.out, "--out")
     if not Path(args.data).exists():
         raise ScenarioError(f"--data {args.data}: no such dataset (make one with hrc dataset)")
     config = TrainConfig(seed=args.seed)
@@ -192,6 +209,7 @@ def _evaluate_intent(args) -> int:
 
     if args.layouts < 1 or args.workers < 1:
         raise ScenarioError("--layouts and --workers must be at least 1")
+    writable_folder(args.out, "--out")
     scenario = load_scenario(
         args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
     )
@@ -220,6 +238,7 @@ def _predict(args) -> int:
     from diagrams.predict import InputError, predict_files
     from systems.reach_surrogate import SurrogateCoverageError
 
+    writable_file(args.out, "--out")
     scenario = load_scenario(
         args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
     )
@@ -320,6 +339,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where SIGINT raises KeyboardInterrupt, so both stop the same way."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
+
+
+# What an interrupted command keeps (its next run resumes from it).
+_KEPT = {
+    "experiment": ": finished runs are kept; the same command resumes",
+    "dataset": ": finished chunks are kept; the same command resumes",
+}
+
+
 def _report(error: Exception) -> int:
     """Bad input: one line per problem on stderr, exit status 2."""
     for line in str(error).splitlines():
@@ -329,6 +363,8 @@ def _report(error: Exception) -> int:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if main_thread else None
     try:
         return args.func(args)
     except (ScenarioError, LayoutError) as e:
@@ -340,9 +376,14 @@ def main(argv=None) -> int:
         if not isinstance(e, SurrogateCoverageError):
             raise
         return _report(e)
-    except KeyboardInterrupt:
-        print("hrc: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        terminated = isinstance(e, _Terminated)
+        kept = _KEPT.get(args.command, "")
+        print(f"hrc: {'terminated' if terminated else 'interrupted'}{kept}", file=sys.stderr)
+        return 128 + (signal.SIGTERM if terminated else signal.SIGINT)
+    finally:
+        if main_thread and previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses as dc
 import json
-import os
 import pathlib
 import time
 from collections.abc import Callable
@@ -33,6 +32,7 @@ from collections.abc import Callable
 import numpy as np
 
 from diagrams.layout import reach_grid
+from diagrams.outputs import atomic_path, writable_file, writable_folder
 from diagrams.parallel import imap_unordered
 from models import human_model
 from systems.human_arm_generator import (
@@ -150,9 +150,8 @@ def _run_chunk(job) -> tuple[int, dict]:
 
 
 def _save_atomic(path: pathlib.Path, arrays: dict) -> None:
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    with atomic_path(path, ".npz") as tmp:  # np.savez keeps a name ending in .npz
+        np.savez(tmp, **arrays)
 
 
 def chunk_dir(out: pathlib.Path) -> pathlib.Path:
@@ -215,10 +214,9 @@ def generate_dataset(
     if n < 1 or chunk_size < 1:
         raise ValueError(f"n and chunk_size must be at least 1, got {n} and {chunk_size}")
     t0 = time.perf_counter()
-    out = pathlib.Path(out)
+    out = writable_file(out)  # before the grid and the reaches: refused at once
+    folder = writable_folder(chunk_dir(out))
     spec = dataset_spec(scenario, n, seed, chunk_size)
-    folder = chunk_dir(out)
-    folder.mkdir(parents=True, exist_ok=True)
     manifest = folder / "manifest.json"
     fingerprint = json.loads(json.dumps(spec.fingerprint()))
     if manifest.exists():

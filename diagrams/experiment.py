@@ -39,6 +39,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from diagrams.collaboration import RunSummary, simulate
 from diagrams.figures import plot_phase_diagram
 from diagrams.methods import by_name, method_name
+from diagrams.outputs import writable_folder
 from diagrams.parallel import imap_unordered
 from diagrams.scenario import Scenario, ScenarioError, validate_scenario
 from diagrams.table import write_table
@@ -141,6 +142,7 @@ def run_experiment(
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
     out = Path(out)
+    writable_folder(writable_folder(out) / "runs")  # before any run: refused at once
     text = yaml_dump_typed(scenario)
     manifest = out / "runs" / "manifest.json"
     if manifest.exists():

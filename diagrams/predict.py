@@ -29,6 +29,7 @@ import pathlib
 import numpy as np
 
 from diagrams.adapters import person_pose, prior_params, reach_tracker_for, table_half
+from diagrams.outputs import atomic_path, writable_file
 from systems.posterior import Posterior, cube_probabilities
 from systems.priors import grid_log_weights, in_gaze_window, make_mixture
 from systems.reach_surrogate import SurrogateCoverageError
@@ -43,8 +44,17 @@ def _read_rows(path, required: tuple[str, ...], optional: tuple[str, ...] = ()):
     path = pathlib.Path(path)
     if not path.exists():
         raise InputError(f"{path}: no such file")
-    with path.open(newline="") as f:
-        rows = list(csv.reader(f))
+    if path.is_dir():
+        raise InputError(f"{path}: is a directory, not a CSV file")
+    try:  # utf-8-sig: a byte-order mark (spreadsheets write one) is not part of the header
+        with path.open(newline="", encoding="utf-8-sig") as f:
+            rows = list(csv.reader(f))
+    except UnicodeDecodeError as e:
+        raise InputError(f"{path}: not a UTF-8 text CSV file (byte {e.start})") from None
+    except csv.Error as e:
+        raise InputError(f"{path}: not a CSV file ({e})") from None
+    except OSError as e:
+        raise InputError(f"{path}: cannot read: {e.strerror}") from None
     rows = [(i + 1, r) for i, r in enumerate(rows) if r and any(c.strip() for c in r)]
     if not rows:
         raise InputError(f"{path}: empty file (expected a header {','.join(required)})")
@@ -121,6 +131,12 @@ def read_cubes(path) -> tuple[list[str], np.ndarray]:
     return names, np.asarray(xyz, dtype=float)
 
 
+# The longest span of one reach's rows, s: the frames between its first and last row are held
+# in memory and stepped through (a reach takes about a second; a recording of many reaches
+# without a reach column still fits).
+MAX_REACH_SPAN = 3600.0
+
+
 def _split_reaches(path, t, reach, lines):
     """Reach ids in order of first appearance and the row indices of each."""
     ids = np.zeros(len(t)) if reach is None else reach
@@ -133,6 +149,13 @@ def _split_reaches(path, t, reach, lines):
             raise InputError(
                 f"{path}: line {lines[bad]}: t must increase within a reach "
                 f"(reach {rid:g}, t = {t[bad]:g})"
+            )
+        span = t[idx[-1]] - t[idx[0]]
+        if span > MAX_REACH_SPAN:
+            raise InputError(
+                f"{path}: reach {rid:g}: its rows span {span:.3g} s (lines {lines[idx[0]]}-"
+                f"{lines[idx[-1]]}); a reach lasts at most {MAX_REACH_SPAN:g} s (a reach column "
+                "tells reaches apart)"
             )
         groups.append((rid, idx))
     return groups
@@ -221,6 +244,7 @@ def predict(scenario, trajectory, cubes_xyz, gaze=None, reach=None, gaze_reach=N
 
 def predict_files(scenario, trajectory_csv, cubes_csv, gaze_csv=None, out_csv="probs.csv"):
     """Reads the files, predicts and writes ``out_csv``; returns the number of rows written."""
+    out = writable_file(out_csv)  # before the estimator is built: refused at once
     traj, extra, lines = read_numeric(trajectory_csv, ("t", "x", "y", "z"), ("reach",))
     if len(traj) == 0:
         raise InputError(f"{trajectory_csv}: no valid rows (every row has a NaN or is empty)")
@@ -238,9 +262,7 @@ def predict_files(scenario, trajectory_csv, cubes_csv, gaze_csv=None, out_csv="p
                 f"{gaze_csv}: the trajectory has a reach column; the gaze needs one too"
             )
     probs = predict(scenario, traj, cubes, gaze, reach, gaze_reach, str(trajectory_csv))
-    out = pathlib.Path(out_csv)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("w", newline="") as f:
+    with atomic_path(out) as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow((["reach"] if reach is not None else []) + ["t", *names])
         for i in range(len(traj)):

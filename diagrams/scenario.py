@@ -15,6 +15,8 @@ import dataclasses as dc
 import difflib
 import json
 import math
+import re
+import reprlib
 import typing
 from pathlib import Path
 
@@ -28,7 +30,7 @@ from pydrake.systems.framework import DiagramBuilder
 from diagrams import layout
 from diagrams.errors import ScenarioError
 from models import SURROGATE_DIR, human_model, ur5e_model
-from models.scene_models import DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
+from models.scene_models import BOX_WALL, DEFAULT_CUBE_MASS, DEFAULT_CUBE_SIZE, MAX_CUBES
 from systems import surrogate_card
 from systems.rates import OBSERVATION_RATE
 
@@ -372,8 +374,93 @@ class _Tagged(typing.NamedTuple):
     value: object
 
 
+# Limits of a scenario document: a scenario is a few kB of plain YAML, so these stop only a
+# hostile file (deep nesting that would exhaust the stack, an alias "billion laughs").
+MAX_BYTES = 1_000_000
+MAX_DEPTH = 64
+MAX_NODES = 100_000
+# YAML 1.2's floats (``1e9``, ``-1.5E-1``), which PyYAML's YAML 1.1 rule reads as strings.
+_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.X,
+)
+
+
 class _TagLoader(yaml.SafeLoader):
-    """A YAML loader that keeps ``!Tag`` values as :class:`_Tagged` for schema checks."""
+    """A YAML loader that keeps ``!Tag`` values as :class:`_Tagged` for schema checks, refuses
+    duplicate keys, nesting deeper than :data:`MAX_DEPTH` and documents that expand (aliases
+    included) to more than :data:`MAX_NODES` nodes, and reads YAML 1.2 floats."""
+
+    def __init__(self, stream):
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise yaml.composer.ComposerError(
+                    None,
+                    None,
+                    f"nested deeper than {MAX_DEPTH} levels",
+                    self.peek_event().start_mark,
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_document(self, node):
+        _expanded_size(node, {}, set())
+        return super().construct_document(node)
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = set()
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                if isinstance(key, typing.Hashable):
+                    if key in seen:
+                        raise yaml.constructor.ConstructorError(
+                            None, None, f"duplicate key {key!r}", key_node.start_mark
+                        )
+                    seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_TagLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def _expanded_size(node, sizes: dict, open_nodes: set) -> int:
+    """Nodes under ``node`` with every alias expanded; raises past :data:`MAX_NODES` (the node
+    graph shares aliased nodes, so this costs one visit per distinct node)."""
+    key = id(node)
+    if key in sizes:
+        return sizes[key]
+    if key in open_nodes:
+        raise yaml.composer.ComposerError(
+            None, None, "an alias refers to a node that contains it", node.start_mark
+        )
+    open_nodes.add(key)
+    if isinstance(node, yaml.SequenceNode):
+        children = node.value
+    elif isinstance(node, yaml.MappingNode):
+        children = [n for pair in node.value for n in pair]
+    else:
+        children = []
+    size = 1 + sum(_expanded_size(child, sizes, open_nodes) for child in children)
+    if size > MAX_NODES:
+        raise yaml.composer.ComposerError(
+            None, None, f"more than {MAX_NODES:,} nodes once aliases are expanded", node.start_mark
+        )
+    open_nodes.discard(key)
+    sizes[key] = size
+    return size
 
 
 def _construct_tagged(loader, suffix, node):
@@ -403,8 +490,13 @@ def _is_schema(t) -> bool:
     return dc.is_dataclass(t) or hasattr(t, "__fields__")
 
 
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 3, 6, 4, 40, 40
+
+
 def _describe(value) -> str:
-    text = repr(value)
+    """A short repr (reprlib's: it stops early, so a large value costs nothing)."""
+    text = _REPR.repr(value)
     return text if len(text) < 60 else text[:57] + "..."
 
 
@@ -513,7 +605,32 @@ def _parse(text: str, source: str):
     try:
         return yaml.load(text, Loader=_TagLoader)
     except yaml.YAMLError as e:
-        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+        raise ScenarioError(f"{source}: not valid YAML: {_yaml_problem(e)}") from None
+
+
+def _yaml_problem(error: yaml.YAMLError) -> str:
+    """One line: where in the document, and what is wrong."""
+    mark = getattr(error, "problem_mark", None)
+    if isinstance(error, yaml.MarkedYAMLError) and mark is not None:
+        context = f" ({' '.join(error.context.split())})" if error.context else ""
+        return f"line {mark.line + 1}, column {mark.column + 1}: {error.problem}{context}"
+    return " ".join(str(error).split())
+
+
+def _read_text(path: Path) -> str:
+    """The scenario file's text, or a ScenarioError saying why it is not a YAML text file."""
+    if path.is_dir():
+        raise ScenarioError(f"{path}: is a directory, not a scenario file")
+    try:
+        if path.stat().st_size > MAX_BYTES:
+            raise ScenarioError(f"{path}: larger than {MAX_BYTES:,} bytes: not a scenario file")
+        data = path.read_bytes()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read: {e.strerror}") from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not a YAML text file (not UTF-8 at byte {e.start})") from None
 
 
 def _load_checked(text: str, source: str, defaults: Scenario | None) -> Scenario:
@@ -563,12 +680,41 @@ def load_scenario(
         if not path.exists():
             raise ScenarioError(f"{path}: no such scenario file")
         source = str(path)
-        scenario = _load_checked(path.read_text(), source, None)
+        scenario = _load_checked(_read_text(path), source, None)
+    overridden = []
     for assignment in overrides:
         scenario = _load_checked(parse_override(assignment), f"--set {assignment}", scenario)
+        overridden.append((assignment, _override_key(assignment)))
     if validate:
-        validate_scenario(scenario, source, estimator=estimator)
+        try:
+            validate_scenario(scenario, source, estimator=estimator)
+        except (ScenarioError, layout.LayoutError) as e:
+            raise type(e)(_blame(str(e), source, overridden)) from None
     return scenario
+
+
+def _override_key(assignment: str) -> str:
+    key = assignment.split("=", 1)[0]
+    return ".".join(p for p in key.strip().split(".") if p)
+
+
+def _blame(message: str, source: str, overridden: list[tuple[str, str]]) -> str:
+    """``message``'s lines about a field the last ``--set`` of it (or of a section holding it)
+    set name that ``--set`` instead of the file."""
+    lines = []
+    for line in message.splitlines():
+        rest = line[len(source) + 2 :] if line.startswith(f"{source}: ") else None
+        field = rest.split(": ", 1)[0] if rest else ""
+        for assignment, key in reversed(overridden):
+            if field and (
+                field == key
+                or field.startswith((f"{key}.", f"{key}["))
+                or key.startswith(f"{field}.")
+            ):
+                line = f"--set {assignment}: {rest}"
+                break
+        lines.append(line)
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- validation
@@ -654,9 +800,10 @@ def _validate_scene(s: SceneConfig, errors: list[str]) -> None:
     )
     _within(errors, "scene.table_height", s.table_height, 0.6, 1.2, " m")
     half = np.asarray(s.table_size) / 2
+    centre_on_table = bool(np.all(np.abs(s.box_xy) <= half))
     _require(
         errors,
-        bool(np.all(np.abs(s.box_xy) <= half)),
+        centre_on_table,
         "scene.box_xy",
         f"the box's centre must lie on the table (|x|<={half[0]}, |y|<={half[1]}), got {s.box_xy}",
     )
@@ -666,6 +813,8 @@ def _validate_scene(s: SceneConfig, errors: list[str]) -> None:
         "scene.box_inner_size",
         f"each entry must be in [0.1, 0.6] m, got {s.box_inner_size}",
     )
+    if centre_on_table:
+        _check_box_overhang(s, half, errors)
     _within(errors, "scene.cube_count", s.cube_count, 1, MAX_CUBES)
     _require(
         errors,
@@ -687,6 +836,24 @@ def _validate_scene(s: SceneConfig, errors: list[str]) -> None:
         errors.append(
             f"scene.cube_region: vertices must lie on the table (|x|<={half[0]}, |y|<={half[1]})"
         )
+
+
+def _check_box_overhang(s: SceneConfig, half: np.ndarray, errors: list[str]) -> None:
+    """The box stands on the table: at most a quarter of its outer width (along x or y, yaw
+    included) may hang over an edge (a box half over the edge tips once loaded on that side)."""
+    outer = np.asarray(s.box_inner_size[:2]) / 2 + BOX_WALL
+    c, w = abs(math.cos(s.box_yaw)), abs(math.sin(s.box_yaw))
+    extent = np.array([c * outer[0] + w * outer[1], w * outer[0] + c * outer[1]])
+    axis = int(np.argmax(np.abs(s.box_xy) + extent - half - extent / 2))
+    overhang = float(abs(s.box_xy[axis]) + extent[axis] - half[axis])
+    allowed = float(extent[axis]) / 2
+    _require(
+        errors,
+        overhang <= allowed + 1e-9,
+        "scene.box_xy",
+        f"the box overhangs the table by {overhang:.3f} m (at most a quarter of its width, "
+        f"{allowed:.3f} m, may), with box_yaw {s.box_yaw} and box_inner_size {s.box_inner_size}",
+    )
 
 
 def _validate_human(scenario: Scenario, errors: list[str]) -> None:
@@ -822,6 +989,10 @@ def _validate_estimator(est: EstimatorConfig, errors: list[str]) -> None:
         "estimator.prior_weights",
         f"must be non-negative with a positive sum, got {est.prior_weights}",
     )
+    if est.surrogate:  # named, so checked under every method: a typo shows before it matters
+        card = _surrogate_card(str(Path(est.surrogate).resolve()))
+        if isinstance(card, str):
+            errors.append(f"estimator.surrogate: {card}")
     for field, value, lo, hi in [
         ("estimator.proximity_cov", est.proximity_cov, 1e-4, 10.0),
         ("estimator.gaze_window", est.gaze_window, 0.0, 5.0),
@@ -870,10 +1041,10 @@ def _validate_drake_configs(scenario: Scenario, errors: list[str]) -> None:
         f"must be non-negative, got {p.sap_near_rigid_threshold}",
     )
     if len(errors) == before:
-        try:  # contact_model, discrete_contact_approximation, contact_surface_representation
+        try:  # the names: contact_model, discrete_contact_approximation, ...
             AddMultibodyPlant(p, DiagramBuilder())
         except RuntimeError as e:
-            errors.append(f"plant_config: {e}")
+            errors.append(f"{_bad_plant_field(p)}: {' '.join(str(e).split())}")
     _require(
         errors,
         sim.integration_scheme in GetIntegrationSchemes(),
@@ -895,6 +1066,21 @@ def _validate_drake_configs(scenario: Scenario, errors: list[str]) -> None:
         "simulator_config.start_time",
         f"must be 0 (a run's times count from its start), got {sim.start_time}",
     )
+
+
+def _bad_plant_field(config: MultibodyPlantConfig) -> str:
+    """The dotted name of the plant setting Drake refuses (each tried alone on the defaults)."""
+    for f in MultibodyPlantConfig.__fields__:
+        value = getattr(config, f.name)
+        if isinstance(value, str):
+            try:
+                AddMultibodyPlant(
+                    MultibodyPlantConfig(time_step=config.time_step, **{f.name: value}),
+                    DiagramBuilder(),
+                )
+            except RuntimeError:
+                return f"plant_config.{f.name}"
+    return "plant_config"
 
 
 def _surrogate_card(folder: str):

@@ -67,7 +67,8 @@ def test_bad_estimator_setting_of_the_intent_scenario_exits_2_in_one_line(overri
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1, lines
-    assert lines[0].startswith("hrc: error: scenarios/intent.yaml: " + field + ": ")
+    # The field comes from the --set, so the --set is blamed, not the file.
+    assert lines[0].startswith(f"hrc: error: --set {override}: {field}: ")
     assert "Traceback" not in result.stderr
 
 
@@ -84,7 +85,15 @@ def test_bad_estimator_setting_exits_2_in_one_line_in_process(capsys, repo, over
     assert main(["simulate", path, "--set", override, "--quiet"]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1, lines
-    assert lines[0].startswith(f"hrc: error: {path}: {field}: ")
+    assert lines[0].startswith(f"hrc: error: --set {override}: {field}: ")
+
+
+def test_an_error_in_a_field_the_file_set_blames_the_file(capsys, tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("supervisor: {method: !Intent {}}\nestimator: {window: 0}\n")
+    assert main(["simulate", str(path), "--set", "estimator.tolerance=0.02", "--quiet"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [f"hrc: error: {path}: estimator.window: must be at least 1, got 0"]
 
 
 def test_coverage_error_of_an_offline_tool_exits_2_in_one_line(capsys, tmp_path):

@@ -241,7 +241,7 @@ def test_kernels_are_the_estimators():
         ("safety.reaction_time=-1", "safety.reaction_time: must be in [0.0, 5.0]"),
         ("visualization.publish_period=0", "visualization.publish_period: must be positive"),
         ("supervisor.method=!TurnTaking {idle_patience: -1}", "method.idle_patience: must be in"),
-        ("plant_config.contact_model=pointy", "plant_config: Unknown contact_model: 'pointy'"),
+        ("plant_config.contact_model=pointy", "plant_config.contact_model: Unknown contact_model"),
         ("plant_config.stiction_tolerance=0", "plant_config.stiction_tolerance: must be positive"),
         ("simulator_config.integration_scheme=rk9", "simulator_config.integration_scheme: must"),
         ("simulator_config.accuracy=0", "simulator_config.accuracy: must be positive"),
