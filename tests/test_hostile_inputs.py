@@ -235,7 +235,8 @@ def _alive(pid: int) -> bool:
 def test_sigterm_stops_the_experiment_and_its_workers_with_a_message(tmp_path):
     out = tmp_path / "results"
     argv = [sys.executable, "-m", "diagrams.cli", "experiment", "--scenario", SMALL]
-    argv += ["--runs", "2", "--methods", "solo_human", "--workers", "2", "--out", str(out)]
+    argv += ["--runs", "2", "--methods", "hold", "--set", "duration=200", "--workers", "2"]
+    argv += ["--out", str(out)]
     proc = subprocess.Popen(argv + ["--quiet"], cwd=REPO, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120

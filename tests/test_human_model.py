@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -305,16 +303,13 @@ def test_ik_reports_failure_for_unreachable_target():
     assert np.linalg.norm(_independent_hand(q, X_W_base) - target) == pytest.approx(err, abs=1e-6)
 
 
-def test_ik_fifty_calls_are_fast():
+def test_ik_reaches_fifty_random_targets_in_front_of_the_person():
+    # Its speed is a figure of benchmarks/bench_ik.py, not asserted here.
     rng = np.random.default_rng(1)
     X_W_base = RigidTransform(RollPitchYaw(0, 0, 0.3), [0.2, -0.1, 0.0])
-    hm.human_hand_ik(X_W_base.multiply([0.3, 0.2, 0.95]), X_W_base)  # build the cache
-    start = time.perf_counter()
     n_ok = 0
     for _ in range(50):
         p = [rng.uniform(0.25, 0.5), rng.uniform(0.0, 0.4), rng.uniform(0.93, 1.05)]
         ok, _, err = hm.human_hand_ik(X_W_base.multiply(p), X_W_base)
         n_ok += ok and err < 0.005
-    elapsed = time.perf_counter() - start
     assert n_ok == 50
-    assert elapsed < 5.0

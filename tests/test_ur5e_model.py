@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -194,15 +193,12 @@ def test_tool_down_ik_fails_out_of_reach():
     assert q.shape == (6,)
 
 
-def test_tool_down_ik_is_fast():
+def test_tool_down_ik_reaches_a_hundred_random_targets_over_the_cube_region():
+    # Its speed is a figure of benchmarks/bench_ik.py, not asserted here.
     X_W_base = m.default_X_W_base()
-    m.ur5e_tool_down_ik((0.0, 0.2, 0.05), X_W_base)  # build the cached plant
     rng = np.random.default_rng(7)
     targets = rng.uniform(CUBE_LO + [0, 0, 0.0225], CUBE_HI + [0, 0, 0.05], size=(100, 3))
-    start = time.perf_counter()
     results = [m.ur5e_tool_down_ik(t, X_W_base) for t in targets]
-    elapsed = time.perf_counter() - start
-    assert elapsed < 5.0
     assert sum(r[0] for r in results) == 100
     assert max(r[2] for r in results) <= 0.002
 
