@@ -168,6 +168,27 @@ def _experiment(args) -> int:
     return 0
 
 
+# The arrays train-surrogate reads from a dataset (diagrams/dataset.py writes them).
+_DATASET_KEYS = ("trajectories", "targets", "duration", "grid_cells", "grid_spacing", "height")
+
+
+def _check_dataset(path) -> None:
+    """A dataset ``.npz`` holding the arrays training needs (its index only: cheap)."""
+    import zipfile
+
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            files = set(data.files)
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+        reason = " ".join(str(e).split())[:120]
+        raise ScenarioError(f"--data {path}: not a dataset .npz ({reason})") from None
+    missing = [k for k in _DATASET_KEYS if k not in files]
+    if missing:
+        raise ScenarioError(f"--data {path}: not a dataset of hrc dataset: no {', '.join(missing)}")
+
+
 def _train_surrogate(args) -> int:
     import dataclasses
 
@@ -178,6 +199,7 @@ def _train_surrogate(args) -> int:
     writable_folder(args.out, "--out")
     if not Path(args.data).exists():
         raise ScenarioError(f"--data {args.data}: no such dataset (make one with hrc dataset)")
+    _check_dataset(args.data)
     config = TrainConfig(seed=args.seed)
     if args.epochs is not None:
         if args.epochs < 1:

@@ -456,7 +456,7 @@ def _expanded_size(node, sizes: dict, open_nodes: set) -> int:
     size = 1 + sum(_expanded_size(child, sizes, open_nodes) for child in children)
     if size > MAX_NODES:
         raise yaml.composer.ComposerError(
-            None, None, f"more than {MAX_NODES:,} nodes once aliases are expanded", node.start_mark
+            None, None, f"more than {MAX_NODES:,} values, aliases expanded", node.start_mark
         )
     open_nodes.discard(key)
     sizes[key] = size

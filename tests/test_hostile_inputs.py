@@ -100,7 +100,7 @@ CASES = [
     ("YAML nested 5,000 deep", scenario("seed: " + "[" * 5000 + "]" * 5000), 2,
      r"s\.yaml: not valid YAML: .*nested deeper than \d+ levels"),
     ("YAML alias bomb", scenario(ALIAS_BOMB), 2,
-     r"s\.yaml: not valid YAML: .*more than [\d,]+ nodes once aliases are expanded"),
+     r"s\.yaml: not valid YAML: .*more than [\d,]+ values, aliases expanded"),
     ("duplicate key", scenario("seed: 1\nduration: 2\nseed: 2\n"), 2,
      r"s\.yaml: not valid YAML: line 3, column 1: duplicate key 'seed'"),
     ("duplicate nested key", scenario("human:\n  height: 1.6\n  height: 1.7\n"), 2,
@@ -179,13 +179,16 @@ CASES = [
     ("train-surrogate --out read-only",
      outputs("train-surrogate", "--data", "{file}", "--quiet", "--out", "{ro}"), 2,
      r"--out /\S+: not writable"),
+    ("train-surrogate --data not a dataset",
+     outputs("train-surrogate", "--data", "{file}", "--quiet", "--out", "{tmp}/s"), 2,
+     r"--data /\S+: not a dataset \.npz"),
     # --- CSV for hrc predict
     ("binary reach.csv", predict(b"\x89PNG\r\n\x1a\n\x00\xff\xfe"), 2,
      r"reach\.csv: not a UTF-8 text CSV file"),
     ("byte-order mark in reach.csv", predict("\ufefft,x,y,z\n0,abc,0,0\n"), 2,
      r"reach\.csv: line 2: x = 'abc' is not a number"),
-    ("a 1e9 s gap in one reach", predict("t,x,y,z\n0,-0.3,0.1,1\n0.0333,-0.3,0.1,1\n1e9,0,0,1\n"),
-     2, r"reach\.csv: reach 0: its rows span 1e\+09 s \(lines 2-4\); a reach lasts at most"),
+    ("a 1e9 s gap in one reach", predict(REACH + "1e9,-0.3,0.1,1.0\n"), 2,
+     r"reach\.csv: reach 0: its rows span 1e\+09 s \(lines 2-7\); a reach lasts at most"),
 ]  # fmt: skip
 
 

@@ -261,3 +261,45 @@ def test_scenario_error_is_the_errors_modules():
     from diagrams import errors
 
     assert ScenarioError is errors.ScenarioError
+
+
+def test_a_byte_order_mark_and_yaml_1_2_numbers_are_read(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_bytes("\ufeffhuman: {height: 175e-2}\nduration: 1.5E+1\n".encode())
+    scenario = load_scenario(path, ["scene.cube_mass=5e-2"], validate=False)
+    assert scenario.human.height == 1.75
+    assert scenario.duration == 15.0
+    assert scenario.scene.cube_mass == 0.05
+
+
+def test_anchors_and_merge_keys_within_the_limits_still_load(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "perception: {gaze_bias_deg: &pair [0.5, 0.9], object_confidence: *pair}\n"
+        "human: {gaze_lead: *pair}\n"
+        "robot: {<<: {tcp_speed: 0.5}, grasp_dwell: 0.3}\n"
+    )
+    scenario = load_scenario(path, validate=False)
+    assert scenario.human.gaze_lead == scenario.perception.object_confidence == [0.5, 0.9]
+    assert (scenario.robot.tcp_speed, scenario.robot.grasp_dwell) == (0.5, 0.3)
+
+
+def test_a_value_in_an_error_is_shown_short_however_large(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("scene: {cubes: [[" + ", ".join(["1"] * 50_000) + "]]}\n")
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, validate=False)
+    lines = str(info.value).splitlines()
+    assert len(lines) == 1
+    assert (
+        "scene.cubes[0]: expected shape (3,), got 50000 entries [1, 1, 1, 1, 1, 1, ...]" in lines[0]
+    )
+    assert len(lines[0]) < 200
+
+
+def test_the_default_box_fits_and_one_half_over_the_edge_does_not():
+    validate_scenario(load_scenario(None, validate=False), check_reach=False)
+    with pytest.raises(
+        ScenarioError, match=r"scene\.box_xy: the box overhangs the table by 0\.138"
+    ):
+        load_scenario(None, ["scene.box_xy=[-0.05, 0.6]"])
