@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import signal
 import sys
 import threading
@@ -20,7 +19,7 @@ from pathlib import Path
 from diagrams.errors import ScenarioError
 from diagrams.layout import LayoutError
 from diagrams.outputs import atomic_path, writable_file, writable_folder
-from diagrams.scenario import SCENARIOS_DIR, load_scenario
+from diagrams.scenario import MAX_DURATION, SCENARIOS_DIR, load_scenario
 
 
 def _simulate(args) -> int:
@@ -28,9 +27,10 @@ def _simulate(args) -> int:
 
     from diagrams.collaboration import make_meshcat, simulate
 
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+    if args.duration is not None and not (0 < args.duration <= MAX_DURATION):  # NaN fails too
         raise ScenarioError(
-            f"--duration: must be a positive finite number of seconds, got {args.duration}"
+            f"--duration: must be a positive finite number of seconds, at most "
+            f"{MAX_DURATION:g}, got {args.duration}"
         )
     if args.out:
         writable_folder(args.out, "--out")
@@ -88,6 +88,7 @@ def _dataset(args) -> int:
 
     if args.n < 1 or args.workers < 1 or args.chunk_size < 1:
         raise ScenarioError("--n, --workers and --chunk-size must be at least 1")
+    _check_seed("--seed", args.seed)
     writable_file(args.out, "--out")
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
     bar = tqdm(total=args.n, unit="reach", disable=args.quiet or None)
@@ -168,6 +169,12 @@ def _experiment(args) -> int:
     return 0
 
 
+def _check_seed(flag: str, seed: int) -> None:
+    """Seeds are non-negative (numpy's generators refuse others)."""
+    if seed < 0:
+        raise ScenarioError(f"{flag}: must be non-negative, got {seed}")
+
+
 # The arrays train-surrogate reads from a dataset (diagrams/dataset.py writes them).
 _DATASET_KEYS = ("trajectories", "targets", "duration", "grid_cells", "grid_spacing", "height")
 
@@ -196,6 +203,7 @@ def _train_surrogate(args) -> int:
 
     from diagrams.train_surrogate import TrainConfig, train_surrogate
 
+    _check_seed("--seed", args.seed)
     writable_folder(args.out, "--out")
     if not Path(args.data).exists():
         raise ScenarioError(f"--data {args.data}: no such dataset (make one with hrc dataset)")
@@ -231,6 +239,7 @@ def _evaluate_intent(args) -> int:
 
     if args.layouts < 1 or args.workers < 1:
         raise ScenarioError("--layouts and --workers must be at least 1")
+    _check_seed("--seed-offset", args.seed_offset)
     writable_folder(args.out, "--out")
     scenario = load_scenario(
         args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True

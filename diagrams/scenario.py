@@ -35,6 +35,9 @@ from systems import surrogate_card
 from systems.rates import OBSERVATION_RATE
 
 SCENARIOS_DIR = Path(__file__).resolve().parents[1] / "scenarios"
+# The longest run, simulated s (the whole task takes about a minute; a longer limit only lets a
+# stuck run go on for hours).
+MAX_DURATION = 3600.0
 
 
 def _shape(*dims):
@@ -757,7 +760,10 @@ def validate_scenario(
     errors: list[str] = []
     _require(errors, scenario.seed >= 0, "seed", f"must be non-negative, got {scenario.seed}")
     _require(
-        errors, scenario.duration > 0, "duration", f"must be positive, got {scenario.duration}"
+        errors,
+        0 < scenario.duration <= MAX_DURATION,
+        "duration",
+        f"must be positive and at most {MAX_DURATION:g} s, got {scenario.duration}",
     )
     _validate_scene(scenario.scene, errors)
     _validate_human(scenario, errors)
