@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import secrets
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -59,9 +60,8 @@ def atomic_path(path, suffix: str = "") -> Iterator[Path]:
     """A temporary path beside ``path`` to write; renamed onto ``path`` when the block ends
     normally, removed when it raises (``suffix``: for writers that append one, e.g. ``.npz``)."""
     path = Path(path)
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + suffix)
-    os.close(fd)
-    tmp = Path(name)
+    # Named, not made (mkstemp's file would keep mode 0600): the writer creates it as usual.
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp{suffix}")
     try:
         yield tmp
         os.replace(tmp, path)

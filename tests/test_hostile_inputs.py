@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from diagrams.cli import main
+from diagrams.outputs import atomic_path
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = str(REPO / "scenarios/test_small.yaml")
@@ -279,3 +280,24 @@ def test_sigterm_stops_the_experiment_and_its_workers_with_a_message(tmp_path):
     time.sleep(1.0)
     assert [w for w in workers if _alive(w)] == []
     assert (out / "runs" / "manifest.json").exists()  # resumable: the same folder is accepted
+
+
+def test_an_output_is_written_whole_or_not_at_all(tmp_path):
+    target = tmp_path / "probs.csv"
+    target.write_text("old\n")
+    with pytest.raises(RuntimeError), atomic_path(target) as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("interrupted")
+    assert target.read_text() == "old\n"  # the old file stays whole
+    with atomic_path(target) as tmp:
+        tmp.write_text("new\n")
+        assert target.read_text() == "old\n"  # nothing shows until the block ends
+    assert target.read_text() == "new\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["probs.csv"]
+    assert target.stat().st_mode & 0o777 == 0o666 & ~_umask()
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
