@@ -142,7 +142,8 @@ def run_experiment(
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
     out = Path(out)
-    writable_folder(writable_folder(out) / "runs")  # before any run: refused at once
+    for folder in (out, out / "runs", *(out / "runs" / m for m in methods)):
+        writable_folder(folder)  # before any run: refused at once
     text = yaml_dump_typed(scenario)
     manifest = out / "runs" / "manifest.json"
     if manifest.exists():
