@@ -48,6 +48,7 @@ from pydrake.common.yaml import yaml_dump_typed
 from diagrams.collaboration import RunSummary, scenario_sha256, simulate
 from diagrams.figures import plot_phase_diagram
 from diagrams.methods import by_name, method_name
+from diagrams.outputs import writable_folder
 from diagrams.parallel import imap_unordered
 from diagrams.scenario import Scenario, ScenarioError, validate_scenario
 from diagrams.table import write_table
@@ -200,6 +201,8 @@ def run_experiment(
     if runs < 1:
         raise ValueError(f"runs must be at least 1, got {runs}")
     out = Path(out)
+    for folder in (out, out / "runs", *(out / "runs" / m for m in methods)):
+        writable_folder(folder)  # before any run: refused at once
     text = yaml_dump_typed(scenario)
     manifest = out / "runs" / "manifest.json"
     trusted = manifest.exists()
