@@ -132,7 +132,10 @@ def _experiment(args) -> int:
         raise ScenarioError("--runs and --workers must be at least 1")
     methods = ex.check_methods(args.methods.split(","))
     writable_folder(args.out, "--out")
-    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "default.yaml", args.set)
+    # The estimator's files and coverage are checked before any run when a method uses it.
+    scenario = load_scenario(
+        args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator="intent" in methods
+    )
     bar = tqdm(total=args.runs * len(methods), unit="run", disable=args.quiet or None)
 
     def progress(done, total, failed):

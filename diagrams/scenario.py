@@ -13,7 +13,6 @@ end towards the robot's end, +y to the human's left. Metres, seconds, radians.
 
 import dataclasses as dc
 import difflib
-import json
 import math
 import re
 import reprlib
@@ -1094,22 +1093,15 @@ def _surrogate_card(folder: str):
     path = Path(folder)
     if not path.is_dir():
         return f"{folder}: no such surrogate folder"
-    for name in (surrogate_card.CARD_FILE, surrogate_card.WEIGHTS_FILE):
-        if not (path / name).is_file():
-            return f"{folder} holds no {name} (a surrogate folder holds its weights and card)"
-    try:
-        card = surrogate_card.SurrogateCard(
-            json.loads((path / surrogate_card.CARD_FILE).read_text())
-        )
-        card.height, card.duration_range, card.grasp_z  # noqa: B018 (the fields validation reads)
-    except (ValueError, KeyError, TypeError) as e:
-        return f"{path / surrogate_card.CARD_FILE} is not a surrogate card ({e!r})"
-    return card
+    try:  # the card's fields and its weights' sha256; no network is loaded
+        return surrogate_card.check_folder(path)
+    except surrogate_card.SurrogateFileError as e:
+        return str(e)
 
 
 def _validate_surrogate(scenario: Scenario, errors: list[str]) -> None:
     """The surrogate loads and covers the scenario: its person, grasp height, durations, window
-    and sample rate (cheap: the card, no weights)."""
+    and sample rate (cheap: the card and its weights' hash; no network is loaded)."""
     est = scenario.estimator
     folder = est.surrogate or str(SURROGATE_DIR)
     card = _surrogate_card(str(Path(folder).resolve()))

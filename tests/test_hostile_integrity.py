@@ -241,6 +241,19 @@ def test_the_cli_turns_damaged_weights_into_exit_2_and_one_line(tmp_path, capsys
     assert len(err) == 1 and err[0].startswith("hrc: error: ") and WEIGHTS in err[0], err
 
 
+def test_an_experiment_with_damaged_weights_stops_before_any_run(tmp_path, capsys):
+    from diagrams.cli import main
+
+    folder = _damaged_copy(tmp_path, _save(_random_weights), False)
+    out = tmp_path / "exp"
+    args = ["experiment", "--scenario", str(INTENT), "--methods", "intent", "--runs", "1"]
+    args += ["--out", str(out), "--quiet", "--set", f"estimator.surrogate={folder}"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "estimator.surrogate" in err[0] and WEIGHTS in err[0], err
+    assert not (out / "runs" / "intent").exists()  # no run was started
+
+
 # ------------------------------------------------------------------------------ run summaries
 
 SCENARIO = REPO / "scenarios/test_experiment_4.yaml"

@@ -217,11 +217,11 @@ def test_surrogate_coverage_is_checked_only_where_the_estimator_runs(repo):
 
 def test_surrogate_folder_without_weights_is_rejected(repo, tmp_path):
     (tmp_path / "card.json").write_text((repo / "models/surrogate/card.json").read_text())
-    with pytest.raises(ScenarioError, match="estimator.surrogate: .* holds no surrogate.pt"):
+    with pytest.raises(ScenarioError, match="estimator.surrogate: .*surrogate.pt: no such file"):
         load_scenario(repo / "scenarios/intent.yaml", [f"estimator.surrogate={tmp_path}"])
     (tmp_path / "surrogate.pt").write_bytes(b"")
     (tmp_path / "card.json").write_text("{}")
-    with pytest.raises(ScenarioError, match="estimator.surrogate: .* is not a surrogate card"):
+    with pytest.raises(ScenarioError, match="estimator.surrogate: .*card.json: "):
         load_scenario(repo / "scenarios/intent.yaml", [f"estimator.surrogate={tmp_path}"])
 
 
