@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from diagrams.outputs import atomic_path
 from diagrams.table import metric, succeeded
 
 PHASE_COLOURS = {  # the paper's reach / transport / retreat colour code; grasp and release thin
@@ -54,7 +55,8 @@ def plot_phase_diagram(summaries: dict[str, list[dict]], path) -> list[Path]:
     with plt.rc_context({"svg.fonttype": "none"}):
         fig = _draw_phase_diagram(summaries, plt)
         for p in paths:
-            fig.savefig(p, dpi=150)
+            with atomic_path(p, suffix=p.suffix) as tmp:
+                fig.savefig(tmp, dpi=150, format=p.suffix[1:])
     plt.close(fig)
     return paths
 

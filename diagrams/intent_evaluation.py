@@ -62,6 +62,7 @@ from diagrams.adapters import (
     table_half,
 )
 from diagrams.layout import cube_layout, human_base_pose
+from diagrams.outputs import atomic_path
 from diagrams.scenario import Scenario
 from models import human_model
 from systems.human_arm_generator import N_SAMPLES, SAMPLE_RATE, HumanArmCore
@@ -442,7 +443,7 @@ def format_table(result: EvaluationResult, metric: str = "top1") -> str:
 def write_csv(rows: list[dict], path) -> None:
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as f:
+    with atomic_path(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=CSV_FIELDS)
         w.writeheader()
         for r in rows:
@@ -487,7 +488,8 @@ def plot(result: EvaluationResult, path) -> None:
     fig.tight_layout()
     path = pathlib.Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=130)
+    with atomic_path(path, suffix=path.suffix) as tmp:
+        fig.savefig(tmp, dpi=130, format=path.suffix[1:] or "png")
     plt.close(fig)
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from diagrams.outputs import atomic_path
 from diagrams.statistics import describe, paired_t, wilcoxon_signed_rank
 
 # Table I of the paper: method -> metric -> (mean, std), s.
@@ -262,9 +263,11 @@ def write_table(summaries: dict, out, wall_time: float | None = None) -> list[Pa
     table = aggregate(summaries)
     table["wall_time"] = wall_time
     paths = [out / f"table1.{ext}" for ext in ("md", "json", "csv")] + [out / "table1_runs.csv"]
-    paths[0].write_text(format_table(table, wall_time))
-    paths[1].write_text(json.dumps(_jsonable(table), indent=2) + "\n")
-    with paths[2].open("w", newline="") as f:
+    with atomic_path(paths[0]) as tmp:
+        tmp.write_text(format_table(table, wall_time))
+    with atomic_path(paths[1]) as tmp:
+        tmp.write_text(json.dumps(_jsonable(table), indent=2) + "\n")
+    with atomic_path(paths[2]) as tmp, tmp.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["method", "metric", "mean", "std", "n", "paper_mean", "paper_std"])
         for m, row in table["methods"].items():
@@ -273,7 +276,7 @@ def write_table(summaries: dict, out, wall_time: float | None = None) -> list[Pa
                 paper = PAPER.get(m, {}).get(key, ("", ""))
                 writer.writerow([m, key, s["mean"], s["std"], s["n"], *paper])
     keys = [k for k, _, _ in METRICS]
-    with paths[3].open("w", newline="") as f:
+    with atomic_path(paths[3]) as tmp, tmp.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["method", "run", "seed", "success", *keys, "failure"])
         for m, runs in summaries.items():

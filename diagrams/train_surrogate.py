@@ -28,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from diagrams.outputs import atomic_path
 from systems.reach_surrogate import (
     CARD_FILE,
     HIDDEN,
@@ -243,7 +244,8 @@ def train_surrogate(
     train_errors = errors(predict(net, inputs[train_idx]), traj[train_idx])
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    torch.save(net.state_dict(), out_dir / WEIGHTS_FILE)
+    with atomic_path(out_dir / WEIGHTS_FILE) as tmp:
+        torch.save(net.state_dict(), tmp)
     wall = time.perf_counter() - t0
     card = make_card(
         data,
@@ -257,5 +259,6 @@ def train_surrogate(
         file_sha256(out_dir / WEIGHTS_FILE),
     )
     SurrogateCard(card, str(out_dir / CARD_FILE))  # the loader's checks hold for what is written
-    (out_dir / CARD_FILE).write_text(json.dumps(card, indent=1) + "\n")
+    with atomic_path(out_dir / CARD_FILE) as tmp:
+        tmp.write_text(json.dumps(card, indent=1) + "\n")
     return card
