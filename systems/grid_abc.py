@@ -82,8 +82,13 @@ DEFAULT_FIRST_SAMPLES = 45
 
 # --------------------------------------------------------------------------- kernels (numba)
 
+# Floating-point liberties of the hot loops: fused multiply-adds and reassociated sums (so they
+# vectorise); never assumed finite (NaN observations are tested for before them).
+_FAST = {"contract", "reassoc", "nsz"}
+_GAUSSIAN_CUTOFF = 30.0  # exponent above the best row's beyond which a weight is taken as zero
 
-@numba.njit(cache=True, nogil=True)
+
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
 def _step_sums(
     traj, k_new, p_new, span_new, k_old, p_old, span_old, remove, lam, sums_in, sums_out
 ):  # pragma: no cover
@@ -184,12 +189,19 @@ def _fitts_durations(cells, start, z, n_cells, a, b, sigma, width, lo, hi, out):
             out[r] = lo if v < lo else (hi if v > hi else v)
 
 
-@numba.njit(cache=True, nogil=True)
-def _normalise(out):  # pragma: no cover
-    """Scales ``out`` to sum 1 (left as is when its sum is not positive); returns the sum."""
+@numba.njit(cache=True, nogil=True, fastmath=_FAST)
+def _total(out):  # pragma: no cover
+    """The sum of ``out`` (reassociated, so the reduction vectorises)."""
     total = 0.0
     for c in range(out.shape[0]):
         total += out[c]
+    return total
+
+
+@numba.njit(cache=True, nogil=True)
+def _normalise(out):  # pragma: no cover
+    """Scales ``out`` to sum 1 (left as is when its sum is not positive); returns the sum."""
+    total = _total(out)
     if total > 0.0:
         inv = 1.0 / total
         for c in range(out.shape[0]):
@@ -303,22 +315,17 @@ def _gaussian_weights_within(
 
 
 @numba.njit(cache=True, nogil=True)
-def _smallest(sums):  # pragma: no cover
-    """The smallest of the sums (one branch-free pass)."""
-    best = sums[0]
-    for r in range(1, sums.shape[0]):
-        best = min(best, sums[r])
-    return best
-
-
-@numba.njit(cache=True, nogil=True)
 def _exponents(sums, best, scale, threshold, e):  # pragma: no cover
-    """e = (best - sums) * scale (float32, for numpy's vectorised exp); returns the count of
-    rows with sum <= threshold."""
+    """e = (best - sums) * scale (float32, for numpy's vectorised exp), -inf below
+    -``_GAUSSIAN_CUTOFF`` (a weight under e^-30 of the best row's is taken as zero, as in
+    :func:`_gaussian_weights_within`; exp of -inf is exact and fast, while exps that underflow
+    into float32's subnormals cost ten times as much); returns the count of rows with
+    sum <= threshold."""
     n = 0
     for r in range(sums.shape[0]):
         s = sums[r]
-        e[r] = (best - s) * scale
+        x = (best - s) * scale
+        e[r] = x if x > -_GAUSSIAN_CUTOFF else -np.inf
         n += 1 if s <= threshold else 0
     return n
 
@@ -336,9 +343,6 @@ def _marginalise(w, prior_w, use_prior, n_dur, n_cells, out):  # pragma: no cove
         for c in range(n_cells):
             out[c] *= prior_w[c]
     return _normalise(out)
-
-
-_GAUSSIAN_CUTOFF = 30.0  # exponent above the best row's beyond which a weight is taken as zero
 
 
 # ------------------------------------------------------------------------- per-reach data
@@ -705,7 +709,7 @@ class GridAbc:
         weights relative to the best row, marginalised, times the prior, normalised into
         ``out``. Returns (accepted, total); (0, 0.0) with ``out`` untouched when no row is
         within ``threshold``."""
-        best = _smallest(sums)
+        best = float(sums.min())  # numpy's vectorised minimum
         if best > threshold:
             return 0, 0.0
         e = self._exp_buffer
@@ -736,7 +740,6 @@ def _warm_up() -> None:
     _step_sums(traj, 1, p, 1, 0, p, 0, True, 1.0, s, out)
     _step_sums(traj, 1, p, 1, 0, p, 0, False, 1.0, s, out)
     e = np.zeros(4, dtype=np.float32)
-    _smallest(s)
     _exponents(s, 0.0, 1.0, 1.0, e)
     w2 = np.zeros(2)
     for prior, use in ((_EMPTY, False), (np.ones(2), True)):
