@@ -41,7 +41,7 @@ GENERATOR_LEAD = 1e-6
 
 def home_hand_position(scenario) -> np.ndarray:
     """The hand's home point in world (forward kinematics of the home posture)."""
-    core = HumanArmCore(scenario.human.height)
+    core = HumanArmCore(scenario.human.height, hand=scenario.human.hand)
     p_B = core.hand_position(np.asarray(scenario.human.home_posture, dtype=float))
     return layout.human_base_pose(scenario).multiply(p_B)
 
@@ -57,8 +57,9 @@ def release_heights(scenario, box: packing_task.BoxRegion, behaviour: HumanBehav
         z = slot[2] + behaviour.drop_height
         for dz in np.arange(0.0, 0.121, 0.01):
             ok, _, _ = human_model.human_hand_ik(
-                [slot[0], slot[1], z + dz], X, scenario.human.height, home, 0.003
-            )
+                [slot[0], slot[1], z + dz], X, scenario.human.height, home, 0.003,
+                hand=scenario.human.hand,
+            )  # fmt: skip
             if ok:
                 break
         heights.append(z + dz)
@@ -118,6 +119,7 @@ def add_simulated_human(builder, handles, scenario, attachment, robot_status, cu
             params,
             X_W_base=layout.human_base_pose(scenario),
             offset=params.time_step - GENERATOR_LEAD,
+            hand=scenario.human.hand,
         ),
     )
     builder.Connect(robot_status, human.GetInputPort("robot_status"))

@@ -176,7 +176,7 @@ class _Simulator:
 
     def __init__(self, scenario):
         self.scenario = scenario
-        self.core = HumanArmCore(scenario.human.height)
+        self.core = HumanArmCore(scenario.human.height, hand=scenario.human.hand)
         self.q_home = np.asarray(scenario.human.home_posture, dtype=float)
         self.X = human_base_pose(scenario)
         self.R = self.X.rotation().matrix()

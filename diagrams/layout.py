@@ -171,7 +171,16 @@ def cube_layout(scenario) -> np.ndarray:
     scene = scenario.scene
     if scene.cubes:
         return np.asarray(scene.cubes, dtype=float)
-    return random_layout(scene, scenario.seed, spawn_mask=reach_grid(scenario).contains)
+    try:
+        return random_layout(scene, scenario.seed, spawn_mask=reach_grid(scenario).contains)
+    except LayoutError as e:
+        if scenario.human.hand != "right":
+            raise
+        raise LayoutError(
+            f"{e} (cubes spawn only where the person's right hand reaches, the mirror image of "
+            "the left hand's region: mirror scene.box_xy and scene.cube_region across the "
+            "person, as scenarios/right_handed.yaml does)"
+        ) from None
 
 
 def check_explicit_cubes(scenario, source: str) -> None:
@@ -223,9 +232,9 @@ def robot_base_pose(scenario) -> RigidTransform:
 
 
 @functools.lru_cache(maxsize=4096)
-def _human_reaches(height, base, target) -> float:
+def _human_reaches(height, base, target, hand="left") -> float:
     X = RigidTransform(RotationMatrix.MakeZRotation(base[3]), list(base[:3]))
-    ok, _q, err = human_model.human_hand_ik(np.array(target), X, height=height)
+    ok, _q, err = human_model.human_hand_ik(np.array(target), X, height=height, hand=hand)
     return -1.0 if ok else err
 
 
@@ -240,13 +249,13 @@ def _key(scenario):
     h, r = scenario.human, scenario.robot
     hb = (h.base_xy[0], h.base_xy[1], -scenario.scene.table_height, h.base_yaw)
     rb = (*r.base_xyz, r.base_yaw)
-    return float(h.height), tuple(map(float, hb)), tuple(map(float, rb))
+    return float(h.height), tuple(map(float, hb)), tuple(map(float, rb)), h.hand
 
 
 def _unreachable(scenario, target, robot_heights=(0.0, PRE_GRASP_HEIGHT)) -> str | None:
     """None when both arms reach ``target`` (robot tool-down, also at pre-grasp height)."""
-    height, hb, rb = _key(scenario)
-    err = _human_reaches(height, hb, tuple(map(float, target)))
+    height, hb, rb, hand = _key(scenario)
+    err = _human_reaches(height, hb, tuple(map(float, target)), hand)
     if err >= 0:
         return f"is out of the human's reach (the hand misses it by {err * 100:.1f} cm)"
     for dz in robot_heights:

@@ -96,13 +96,14 @@ class SceneConfig:
 
 @dc.dataclass
 class HumanConfig:
-    """The person: a 9-DoF torso and left arm, standing at the table's -x end."""
+    """The person: a 9-DoF torso and one arm, standing at the table's -x end."""
 
     # Body height, m; every segment scales with it.
     height: float = human_model.DEFAULT_HEIGHT
-    # The reaching hand, "left" or "right". The estimator reads a right hand as the mirror
-    # image of its (left-arm) model across the person's sagittal plane: the reach grid and the
-    # surrogate's reaches are reflected. The simulated person's arm model is the left arm.
+    # The reaching hand, "left" or "right": the person's arm model is the left arm or its
+    # mirror image across the sagittal plane, and the estimator reads a right hand as the
+    # mirror image of its (left-arm) model (the reach grid and the surrogate's reaches are
+    # reflected).
     hand: str = "left"
     # Floor point between the feet, world (x, y), m.
     base_xy: list[float] = dc.field(default_factory=lambda: [-0.60, 0.0], metadata=_shape(2))

@@ -65,7 +65,7 @@ def add_scene(builder: DiagramBuilder, scenario: Scenario) -> SceneHandles:
         cube_bodies.append(body)
 
     human = scene_models.add_model(
-        parser, "human.urdf", human_model.human_urdf(scenario.human.height)
+        parser, "human.urdf", human_model.human_urdf(scenario.human.height, scenario.human.hand)
     )
     plant.WeldFrames(
         plant.world_frame(),

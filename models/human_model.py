@@ -1,4 +1,4 @@
-"""Parametric human model: a 9-DoF torso + left arm, scaled by body height.
+"""Parametric human model: a 9-DoF torso + one arm (the left, or its mirror image), scaled by body height.
 
 Everything is derived from one number, the standing height H (metres):
 
@@ -21,6 +21,11 @@ Frames (all in the model instance ``human``):
 Zero posture: trunk upright, left arm hanging straight down, palm facing the body, thumb
 forward. Joint sign conventions are documented on :data:`HUMAN_JOINTS`.
 
+``hand="right"`` builds the mirror image across the sagittal (x-z) plane: joint origins with
+y negated and every joint axis ``a`` replaced by ``(-a_x, a_y, -a_z)`` (an axis is a
+pseudovector: under a reflection it turns as ``det(M) M a``), so the same joint angles give the
+mirror image of the left-handed posture, and limits, gains and postures are shared.
+
 ``python -m models.human_model`` writes ``models/urdf/human.urdf`` for the default height.
 """
 
@@ -41,6 +46,7 @@ MODEL_NAME = "human"
 BASE_LINK = "human_base"
 HAND_FRAME = "hand"
 GAZE_FRAME = "gaze_origin"
+HANDS = ("left", "right")  # the reaching arm; the right is the left's mirror image
 
 DEFAULT_HEIGHT = 1.69  # m: mean of the NCHS 2011-2014 men's and women's mean heights
 BMI = 24.0  # kg/m^2, held constant when the height is scaled
@@ -298,8 +304,17 @@ def _transmission(name: str, p: float, d: float) -> str:
     )
 
 
-def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
-    """URDF text of the human (model name ``human``) scaled to ``height`` metres."""
+def _mirrored_axis(axis, hand: str) -> tuple[float, float, float]:
+    """A joint axis of the left-handed model, or its mirror image for ``hand="right"``."""
+    ax, ay, az = axis
+    return (-ax, ay, -az) if hand == "right" else (ax, ay, az)
+
+
+def human_urdf(height: float = DEFAULT_HEIGHT, hand: str = "left") -> str:
+    """URDF text of the human (model name ``human``) scaled to ``height`` metres, reaching with
+    its ``hand`` (left, or right: the mirror image)."""
+    if hand not in HANDS:
+        raise ValueError(f"hand must be one of {HANDS}, got {hand!r}")
     h = float(height)
     seg = segment_lengths(h)
     s = h / DEFAULT_HEIGHT
@@ -310,7 +325,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
     hip = seg["hip_height"]
     z_sh = seg["shoulder_height"] - hip  # shoulder above the hip pivot
     z_eye = seg["eye_height"] - hip  # eyes above the hip pivot
-    y_sh = seg["shoulder_width"] / 2
+    y_sh = seg["shoulder_width"] / 2 * (-1.0 if hand == "right" else 1.0)
 
     # Primitive-shape dimensions (fractions of H chosen to look like an average adult).
     r_ua, r_fa = 0.026 * h, 0.021 * h
@@ -369,7 +384,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
     pelvis += _shape("pelvis", "box", pelvis_box, (0, 0, 0), "trousers")
     parts.append(_link("pelvis", pelvis))
 
-    # Trunk: thorax + abdomen, with the unmodelled right arm lumped in.
+    # Trunk: thorax + abdomen, with the unmodelled other arm lumped in.
     m_trunk = m["thorax_abdomen"] + m["upper_arm"] + m["forearm"] + m["hand"]
     trunk_c = (0, 0, trunk_z0 + trunk_h / 2)
     trunk = _inertial(m_trunk, trunk_c, _box_inertia(m_trunk, trunk_d, trunk_w, trunk_h))
@@ -408,11 +423,15 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
 
     # Joints.
     e = efforts
+
+    def _revolute(name, parent, child, xyz, axis, effort):
+        return _revolute_joint(name, parent, child, xyz, _mirrored_axis(axis, hand), effort)
+
     parts += [
-        _revolute_joint("torso_pan", BASE_LINK, "pelvis", (0, 0, hip), (0, 0, 1), e["torso_pan"]),
-        _revolute_joint("torso_tilt", "pelvis", "trunk", (0, 0, 0), (0, 1, 0), e["torso_tilt"]),
+        _revolute("torso_pan", BASE_LINK, "pelvis", (0, 0, hip), (0, 0, 1), e["torso_pan"]),
+        _revolute("torso_tilt", "pelvis", "trunk", (0, 0, 0), (0, 1, 0), e["torso_tilt"]),
         _fixed_joint("neck", "trunk", "head", (0, 0, z_eye)),
-        _revolute_joint(
+        _revolute(
             "shoulder_flexion",
             "trunk",
             "shoulder_link_1",
@@ -420,7 +439,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
             (0, -1, 0),
             e["shoulder_flexion"],
         ),
-        _revolute_joint(
+        _revolute(
             "shoulder_abduction",
             "shoulder_link_1",
             "shoulder_link_2",
@@ -428,7 +447,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
             (1, 0, 0),
             e["shoulder_abduction"],
         ),
-        _revolute_joint(
+        _revolute(
             "shoulder_rotation",
             "shoulder_link_2",
             "upper_arm",
@@ -436,7 +455,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
             (0, 0, -1),
             e["shoulder_rotation"],
         ),
-        _revolute_joint(
+        _revolute(
             "elbow_flexion",
             "upper_arm",
             "elbow_link",
@@ -444,7 +463,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
             (0, -1, 0),
             e["elbow_flexion"],
         ),
-        _revolute_joint(
+        _revolute(
             "forearm_pronation",
             "elbow_link",
             "forearm",
@@ -452,7 +471,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
             (0, 0, -1),
             e["forearm_pronation"],
         ),
-        _revolute_joint(
+        _revolute(
             "wrist_flexion",
             "forearm",
             "wrist_link",
@@ -460,7 +479,7 @@ def human_urdf(height: float = DEFAULT_HEIGHT) -> str:
             (-1, 0, 0),
             e["wrist_flexion"],
         ),
-        _revolute_joint(
+        _revolute(
             "wrist_deviation",
             "wrist_link",
             "palm",
@@ -509,14 +528,14 @@ _POSTURE_WEIGHTS = np.diag([0.05, 0.05, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01, 0.01
 
 
 @functools.lru_cache(maxsize=8)
-def _arm_plant(height: float):
+def _arm_plant(height: float, hand: str = "left"):
     """An arm-only MultibodyPlant (continuous, no SceneGraph) with the base at the world origin."""
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
 
     plant = MultibodyPlant(0.0)
     parser = Parser(plant)
-    (instance,) = parser.AddModelsFromString(human_urdf(height), "urdf")
+    (instance,) = parser.AddModelsFromString(human_urdf(height, hand), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASE_LINK, instance))
     plant.Finalize()
     lower = plant.GetPositionLowerLimits()
@@ -529,9 +548,9 @@ def _hand_position(plant, context, q) -> np.ndarray:
     return plant.GetFrameByName(HAND_FRAME).CalcPoseInWorld(context).translation()
 
 
-def hand_position(q, height: float = DEFAULT_HEIGHT) -> np.ndarray:
+def hand_position(q, height: float = DEFAULT_HEIGHT, hand: str = "left") -> np.ndarray:
     """Hand-frame position (m) in the base frame for joint angles ``q`` (HUMAN_JOINTS order)."""
-    plant, _, _, _ = _arm_plant(float(height))
+    plant, _, _, _ = _arm_plant(float(height), hand)
     context = plant.CreateDefaultContext()
     return np.array(_hand_position(plant, context, np.asarray(q, dtype=float)))
 
@@ -542,6 +561,7 @@ def human_hand_ik(
     height: float = DEFAULT_HEIGHT,
     q_seed=None,
     tolerance: float = 0.005,
+    hand: str = "left",
 ) -> tuple[bool, np.ndarray, float]:
     """Joint angles that put the ``hand`` frame within ``tolerance`` (m) of a world point.
 
@@ -558,7 +578,7 @@ def human_hand_ik(
     from pydrake.multibody.inverse_kinematics import InverseKinematics
     from pydrake.solvers import Solve
 
-    plant, _, lower, upper = _arm_plant(float(height))
+    plant, _, lower, upper = _arm_plant(float(height), hand)
     X_W_base = X_W_base if X_W_base is not None else RigidTransform()
     p_base = X_W_base.inverse().multiply(np.asarray(target_xyz_W, dtype=float).reshape(3))
     q_home = np.asarray(HOME_POSTURE, dtype=float)

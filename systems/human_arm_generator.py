@@ -422,13 +422,14 @@ def _inputs_to_base(R_BW, p_WB, x_des_W, v_ff_W, points_W, used, out):  # pragma
 
 
 @functools.lru_cache(maxsize=8)
-def arm_plant(height: float):
-    """An arm-only MultibodyPlant of the person (base welded at the origin), built once."""
+def arm_plant(height: float, hand: str = "left"):
+    """An arm-only MultibodyPlant of the person reaching with ``hand`` (base welded at the
+    origin), built once."""
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
 
     plant = MultibodyPlant(0.0)
-    (instance,) = Parser(plant).AddModelsFromString(human_model.human_urdf(height), "urdf")
+    (instance,) = Parser(plant).AddModelsFromString(human_model.human_urdf(height, hand), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(human_model.BASE_LINK, instance))
     plant.Finalize()
     return plant
@@ -458,15 +459,17 @@ class HumanArmCore:
         height: float = human_model.DEFAULT_HEIGHT,
         params: GeneratorParams | None = None,
         theta_sec=None,
+        hand: str = "left",
     ):
         self.height = float(height)
+        self.hand = hand
         self.params = params or GeneratorParams()
         self.theta_sec = np.asarray(
             human_model.RELAXED_POSTURE if theta_sec is None else theta_sec, dtype=float
         )
         if self.theta_sec.shape != (N_JOINTS,):
             raise ValueError(f"theta_sec needs {N_JOINTS} joint angles, got {self.theta_sec.shape}")
-        self.plant = arm_plant(self.height)
+        self.plant = arm_plant(self.height, hand)
         self._context = self.plant.CreateDefaultContext()
         self._hand = self.plant.GetFrameByName(human_model.HAND_FRAME)
         self._world = self.plant.world_frame()
@@ -554,8 +557,9 @@ class HumanArmCore:
     def start_posture(self, start, q_seed=None) -> np.ndarray:
         """Joint angles that put the hand at ``start`` (base frame), by Drake IK (1 mm)."""
         ok, q, err = human_model.human_hand_ik(
-            np.asarray(start, dtype=float), RigidTransform(), self.height, q_seed, 0.001
-        )
+            np.asarray(start, dtype=float), RigidTransform(), self.height, q_seed, 0.001,
+            self.hand,
+        )  # fmt: skip
         if not ok:
             raise ValueError(f"start {np.round(start, 3)} is out of reach ({err * 100:.1f} cm)")
         return q
@@ -650,9 +654,10 @@ class HumanArmGenerator(LeafSystem):
         max_obstacles: int = 4,
         X_W_base: RigidTransform | None = None,
         offset: float = 0.0,
+        hand: str = "left",
     ):
         super().__init__()
-        self._core = HumanArmCore(height, params, theta_sec)
+        self._core = HumanArmCore(height, params, theta_sec, hand)
         X = X_W_base if X_W_base is not None else RigidTransform()
         self._R_BW = np.ascontiguousarray(X.rotation().matrix().T)
         self._p_WB = X.translation().copy()
