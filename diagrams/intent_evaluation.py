@@ -426,8 +426,9 @@ class _Estimator:
         for i, frame in enumerate(frames):
             if self.npe is not None:
                 out["npe"][i] = self.npe.state_probabilities(
-                    states[frame], record.mocap, frame, self.rate, record.cubes, self.X_W_base
-                )
+                    states[frame], record.mocap, frame, self.rate, record.cubes, self.X_W_base,
+                    self.abc.mirror,
+                )  # fmt: skip
             for setting in cfg.gaze_settings:
                 rays = record.gazes.get(setting, no_gaze) if setting != "none" else no_gaze
                 priors = self.priors(record, frame, rays, setting)

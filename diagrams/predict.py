@@ -498,7 +498,7 @@ class Predictor:
             npe, X_W_base = load_npe(), self.X_W_base
             for f in np.flatnonzero(observed):
                 probs[f] = npe.state_probabilities(
-                    states[f], frames, int(f), self.rate, cubes_xyz, X_W_base
+                    states[f], frames, int(f), self.rate, cubes_xyz, X_W_base, self.abc.mirror
                 )
         else:
             wanted = np.flatnonzero(observed).tolist()

@@ -156,12 +156,17 @@ class NpePosterior:
         w = np.exp(lp - lp.max())
         return w / w.sum()
 
-    def state_probabilities(self, state, frames_W, frame: int, rate: float, cubes_W, X_W_base):
+    def state_probabilities(
+        self, state, frames_W, frame: int, rate: float, cubes_W, X_W_base, mirror: bool = False
+    ):
         """The cube probabilities ``(m,)`` after ``frame`` of the world frames ``(T, 3)``
         (frame ``k`` at ``k / rate`` s; NaN: dropout), the onset and start from ``state`` (a
         :class:`systems.reach_tracker.TrackerState`; uniform before an onset); ``X_W_base``
-        the person's base pose (a RigidTransform)."""
+        the person's base pose (a RigidTransform); ``mirror``: a right-handed person, read as
+        the mirror image of the trained left arm (base y negated)."""
         R, p = X_W_base.rotation().matrix(), X_W_base.translation()
+        if mirror:
+            R = R @ np.diag([1.0, -1.0, 1.0])
         cubes_B = (np.asarray(cubes_W, float) - p) @ R
         if not state.reaching:
             return self.cube_probabilities(None, cubes_B)

@@ -3,6 +3,7 @@ shipped weights on simulated reaches."""
 
 import json
 import shutil
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -108,6 +109,36 @@ def test_shipped_npe_finds_the_cube_of_a_whole_simulated_reach():
         assert p.sum() == pytest.approx(1.0)
         hits += int(np.argmax(p) == record.target)
     assert hits >= 13
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (NPE_DIR / npe.CARD_FILE).exists(), reason="no shipped NPE")
+def test_a_right_handed_reach_reads_as_the_mirror_image_of_the_left_one():
+    scenario = load_scenario(SCENARIOS_DIR / "default.yaml")
+    config = ie.EvaluationConfig(layouts=1, seed_offset=556, npe=str(NPE_DIR))
+    est = ie._Estimator(scenario, config)
+    X = human_base_pose(scenario)
+    R, p0 = X.rotation().matrix(), X.translation()
+    flip = R @ np.diag([1.0, -1.0, 1.0]) @ R.T  # the person's sagittal plane, in the world
+
+    def mirrored(points):
+        return (np.asarray(points) - p0) @ flip.T + p0
+
+    record = ie.simulate_layout(scenario, 0, config)[3]
+    frame = int((record.onset_time + 0.4 * record.duration) * est.rate)
+    state = est.track(record, [frame])[frame]
+    left = est.npe.state_probabilities(state, record.mocap, frame, est.rate, record.cubes, X)
+    # the same reach by a right-handed person: onset as seen, start mirrored
+    twin = SimpleNamespace(
+        reaching=True,
+        onset_time=state.onset_time,
+        cache=SimpleNamespace(start=mirrored(state.cache.start)),
+    )
+    right = est.npe.state_probabilities(
+        twin, mirrored(record.mocap), frame, est.rate, mirrored(record.cubes), X, True
+    )
+    np.testing.assert_allclose(right, left, rtol=1e-5, atol=1e-7)
+    assert left.max() > 2.0 / len(left)  # a posterior that says something
 
 
 @pytest.mark.slow
