@@ -278,8 +278,11 @@ class EstimatorConfig:
     window: int = 10
     # "uniform" (accept/reject) or "gaussian".
     kernel: str = "gaussian"
-    # Share of rows kept when none is within the tolerance (the fallback).
-    fallback_quantile: float = 0.01
+    # When no row is within the tolerance, the tolerance widens to this quantile of the rows'
+    # windowed errors (the fallback). 0: the best row's error, the smallest tolerance that
+    # accepts a row; chosen on tuning seeds by the Brier score (0 against 1e-6, 1e-4, 1e-3 and
+    # 0.01: the widest fallbacks left the posterior flattest and scored worst).
+    fallback_quantile: float = 0.0
     # A cell's mass goes to the nearest cube within this distance, m.
     object_radius: float = 0.05
     # Torch threads of the first inference (1: about 3 ms and immune to a busy core; 0: torch's).
@@ -1105,9 +1108,9 @@ def _validate_estimator(est: EstimatorConfig, errors: list[str]) -> None:
     )
     _require(
         errors,
-        0 < est.fallback_quantile <= 1,
+        0 <= est.fallback_quantile <= 1,
         "estimator.fallback_quantile",
-        f"must be in (0, 1], got {est.fallback_quantile}",
+        f"must be in [0, 1], got {est.fallback_quantile}",
     )
     _require(
         errors,

@@ -25,7 +25,8 @@ The inference (Felip et al., real-time approximate Bayesian computation for reac
 * **Kernel**: ``"uniform"`` (accept/reject: a row is accepted when its windowed MSE is at most
   ``tolerance**2``; the posterior is the prior restricted to the accepted set) or
   ``"gaussian"`` (weights ``prior * exp(-MSE / (2 tolerance**2))``). When no row is within the
-  tolerance, the tolerance widens to the ``fallback_quantile`` of the rows' windowed RMS error,
+  tolerance, the tolerance widens to the ``fallback_quantile`` of the rows' windowed RMS error
+  (0, the default: the best row's, the smallest tolerance that accepts a row),
   and the posterior says so (``fallback``); it is never NaN.
 * **Grid** (:class:`GridAbc`): ``make_cache`` runs the surrogate once for every row from the
   observed start (the "first inference") into a time-major cache; every later ``step`` adds the
@@ -72,7 +73,7 @@ DEFAULT_VELOCITY_TOLERANCE = 0.10  # m/s: a velocity error weighing as ``toleran
 DEFAULT_RATE = 30.0  # Hz: the observations' rate (the window's frames)
 DEFAULT_WINDOW = 10  # observed points (1/3 s at 30 Hz)
 DEFAULT_KERNEL = "gaussian"
-DEFAULT_FALLBACK_QUANTILE = 0.01  # share of rows kept when none is within the tolerance
+DEFAULT_FALLBACK_QUANTILE = 0.0  # of the rows' errors, when none is within the tolerance (0: best)
 DEFAULT_START_MARGIN = 0.02  # m a start may lie outside the card's start region
 DEFAULT_THREADS = 1  # torch threads of the first inference (about 3 ms, immune to a busy core)
 # Samples the first inference computes (1.5 s: every reach the window reads before then); the
@@ -471,8 +472,8 @@ class GridAbc:
         self.grid = grid if grid is not None else default_grid(self.surrogate)
         if kernel not in KERNELS:
             raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
-        if tolerance <= 0 or window < 1 or not 0 < fallback_quantile <= 1:
-            raise ValueError("need tolerance > 0, window >= 1 and 0 < fallback_quantile <= 1")
+        if tolerance <= 0 or window < 1 or not 0 <= fallback_quantile <= 1:
+            raise ValueError("need tolerance > 0, window >= 1 and 0 <= fallback_quantile <= 1")
         if velocity_tolerance < 0 or rate <= 0 or nuisance_draws < 1:
             raise ValueError("need velocity_tolerance >= 0, rate > 0 and nuisance_draws >= 1")
         lo, hi = card.duration_range

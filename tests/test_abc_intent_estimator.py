@@ -191,6 +191,9 @@ def test_nothing_within_the_tolerance_falls_back_to_a_quantile_and_says_so(abc, 
     assert post.tolerance > abc.tolerance
     assert post.accepted >= 1
     assert np.all(np.isfinite(post.weights)) and post.weights.sum() == pytest.approx(1.0)
+    # the default widens to the best row's windowed RMS error, the smallest that accepts a row
+    assert abc.fallback_quantile == 0.0
+    assert post.tolerance == pytest.approx(np.sqrt(abc._sums.min() / abc.window))
 
 
 def test_gaussian_kernel_is_normalised_and_concentrates_on_the_observed_cell(start):

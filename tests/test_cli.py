@@ -77,7 +77,7 @@ def test_bad_estimator_setting_of_the_intent_scenario_exits_2_in_one_line(overri
     [
         ("estimator.durations=[0.3, 0.9]", "estimator.durations"),
         ("estimator.window=500", "estimator.window"),
-        ("estimator.fallback_quantile=0", "estimator.fallback_quantile"),
+        ("estimator.fallback_quantile=2", "estimator.fallback_quantile"),
     ],
 )
 def test_bad_estimator_setting_exits_2_in_one_line_in_process(capsys, repo, override, field):
