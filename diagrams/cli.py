@@ -22,6 +22,9 @@ from diagrams.layout import LayoutError
 from diagrams.outputs import atomic_path, writable_file, writable_folder
 from diagrams.scenario import MAX_DURATION, SCENARIOS_DIR, load_scenario
 
+LCM_URL = "udpm://239.255.76.67:7671?ttl=0"  # systems.lcm_sensors.DEFAULT_URL
+STALE_AFTER = 0.5  # diagrams.serve.STALE_AFTER
+
 # What ``hrc --help`` says first (plain text: argparse prints it as it is).
 DESCRIPTION = (
     "Simulate a person and a UR5e robot packing cubes into a box, the robot predicting the "
@@ -80,7 +83,13 @@ def _simulate(args) -> int:
     with contextlib.ExitStack() as stack:  # the replay appears whole, or not at all
         html = stack.enter_context(atomic_path(args.html)) if args.html else None
         result = simulate(
-            scenario, duration, meshcat=meshcat, html=html, progress=progress, before_replay=finish
+            scenario,
+            duration,
+            meshcat=meshcat,
+            html=html,
+            progress=progress,
+            before_replay=finish,
+            inference_builder=_lcm_robot_side(args, scenario),
         )
     summary = written["summary"]
     print(
@@ -102,6 +111,57 @@ def _simulate(args) -> int:
         input("Meshcat is still serving; press Enter to quit. ")
     elif args.meshcat:
         time.sleep(1.0)
+    return 0
+
+
+def _lcm_robot_side(args, scenario):
+    """``--lcm``: the robot side of ``hrc serve`` over LCM (None: in process)."""
+    if not args.lcm:
+        return None
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.methods import method_name
+    from diagrams.serve import lcm_inference
+
+    if method_name(scenario.supervisor.method) != "intent":
+        raise ScenarioError("--lcm: needs supervisor.method !Intent (the robot side it serves)")
+    if not args.reply_timeout > 0:
+        raise ScenarioError(f"--reply-timeout: must be positive, got {args.reply_timeout}")
+    return lcm_inference(DrakeLcm(args.lcm_url), args.reply_timeout)
+
+
+def _serve(args) -> int:
+    from diagrams.serve import Service
+
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError(f"--duration: must be positive, got {args.duration}")
+    if not args.stale_after > 0:
+        raise ScenarioError(f"--stale-after: must be positive, got {args.stale_after}")
+    scenario = load_scenario(args.scenario, args.set)
+    service = Service(scenario, args.lcm_url, stale_after=args.stale_after)
+    print(f"hrc serve: listening on {args.lcm_url}", flush=True)
+    service.run(args.duration)
+    return 0
+
+
+def _replay_sensors(args) -> int:
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.predict import InputError
+    from diagrams.serve import cube_count, replay_sensors, sensor_frames
+    from systems.lcm_sensors import stream_names
+
+    if not args.rate > 0:
+        raise ScenarioError(f"--rate: must be positive, got {args.rate}")
+    scenario = load_scenario(args.scenario, args.set)
+    try:
+        times, frames = sensor_frames(scenario, args.file, args.objects, args.gaze)
+    except InputError as e:
+        raise ScenarioError(str(e)) from None
+    sent = replay_sensors(
+        DrakeLcm(args.lcm_url), times, frames, args.rate, stream_names(cube_count(scenario))
+    )
+    print(f"replayed {sent} frames ({times[-1]:.2f} s) on {args.lcm_url}")
     return 0
 
 
@@ -467,7 +527,43 @@ def build_parser() -> argparse.ArgumentParser:
         "--html", help="write a self-contained Meshcat replay to this file (default: none)"
     )
     sim.add_argument("--out", help="directory for summary.json (default: none written)")
+    lcm = argparse.ArgumentParser(add_help=False)
+    lcm.add_argument("--lcm-url", default=LCM_URL, help="LCM URL (ttl=0: this host only)")
+    sim.add_argument(
+        "--lcm",
+        action="store_true",
+        help="publish the sensors and read the robot side from `hrc serve` (default: in process)",
+    )
+    sim.add_argument("--lcm-url", default=LCM_URL, help="LCM URL of --lcm")
+    sim.add_argument(
+        "--reply-timeout",
+        type=float,
+        default=30.0,
+        help="--lcm: wall seconds to wait for the service's reply to a frame",
+    )
     sim.set_defaults(func=_simulate)
+    srv = sub.add_parser(
+        "serve", help="the robot's side as a live service over LCM", parents=[overrides, lcm]
+    )
+    srv.add_argument("scenario", help="scenario YAML file, e.g. scenarios/intent.yaml")
+    srv.add_argument("--duration", type=float, help="wall seconds to serve (default: forever)")
+    srv.add_argument(
+        "--stale-after",
+        type=float,
+        default=STALE_AFTER,
+        help="a stream with nothing newer than this (s) is stale",
+    )
+    srv.set_defaults(func=_serve)
+    rs = sub.add_parser(
+        "replay-sensors",
+        help="play a recording (hrc predict's formats) onto the sensor channels",
+        parents=[scenario, lcm],
+    )
+    rs.add_argument("file", help="hand CSV: t,x,y,z, any rate")
+    rs.add_argument("--objects", required=True, help="cube CSV: name,x,y,z")
+    rs.add_argument("--gaze", help="gaze CSV: t,ox,oy,oz,dx,dy,dz, any rate")
+    rs.add_argument("--rate", type=float, default=1.0, help="playback speed (1: real time)")
+    rs.set_defaults(func=_replay_sensors)
     ds = sub.add_parser(
         "dataset",
         help="generate the generator's reach dataset (resumable)",

@@ -145,13 +145,18 @@ def add_visualization(builder: DiagramBuilder, handles: SceneHandles, scenario, 
     return MeshcatVisualizer.AddToBuilder(builder, handles.scene_graph, meshcat, params)
 
 
-def MakeCollaborationDiagram(scenario: Scenario, meshcat: Meshcat | None = None):
-    """Builds the collaboration Diagram for ``scenario``; Meshcat is optional."""
+def MakeCollaborationDiagram(
+    scenario: Scenario, meshcat: Meshcat | None = None, inference_builder=None
+):
+    """Builds the collaboration Diagram for ``scenario``; Meshcat is optional;
+    ``inference_builder`` (``intent`` only) replaces the in-process robot side
+    (:func:`diagrams.methods.add_inference`), e.g. by LCM to ``hrc serve``."""
     builder = DiagramBuilder()
     handles = add_scene(builder, scenario)
     attachment = add_attachment(builder, handles, scenario)
+    extra = {} if inference_builder is None else {"inference_builder": inference_builder}
     wiring = methods.spec_of(scenario.supervisor.method).build(
-        builder, handles, scenario, attachment
+        builder, handles, scenario, attachment, **extra
     )
     logger = add_task_logger(
         builder,
@@ -355,18 +360,20 @@ def simulate(
     html: str | Path | None = None,
     progress: Callable[[float, float], None] | None = None,
     before_replay: Callable[[SimulationResult], None] | None = None,
+    inference_builder=None,
 ) -> SimulationResult:
     """Runs ``scenario`` until the task is done, or for ``duration`` (default: the scenario's)
     simulated seconds, a timeout (the result says so: ``success`` False, ``T`` None).
 
     ``html`` writes Meshcat's self-contained replay (a Meshcat is made if none is given), after
     ``before_replay(result)`` (e.g. writing the summary, so a failed replay keeps it);
-    ``progress(t, duration)`` is called about every 0.1 s of simulated time.
+    ``progress(t, duration)`` is called about every 0.1 s of simulated time;
+    ``inference_builder``: as :func:`MakeCollaborationDiagram`'s.
     """
     duration = scenario.duration if duration is None else duration
     if html is not None and meshcat is None:
         meshcat = make_meshcat()
-    built = MakeCollaborationDiagram(scenario, meshcat)
+    built = MakeCollaborationDiagram(scenario, meshcat, inference_builder)
     simulator = Simulator(built.diagram)
     ApplySimulatorConfig(scenario.simulator_config, simulator)
     if built.visualizer is not None and html is not None:

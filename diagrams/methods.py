@@ -249,6 +249,7 @@ def collaborate(
     scenario: Scenario,
     attachment,
     infer: bool,
+    inference_builder=None,
 ) -> MethodWiring:
     """The ``TurnTaking`` and ``Intent`` methods: both agents pack the cubes together.
 
@@ -276,10 +277,9 @@ def collaborate(
             scenario.robot.control_period,
         ),
     )
+    add = add_inference if inference_builder is None else inference_builder
     inference = (
-        _add_inference(builder, handles, scenario, perception, segmenter, supervisor)
-        if infer
-        else None
+        add(builder, handles, scenario, perception, segmenter, supervisor) if infer else None
     )
     builder.Connect(segmenter.GetOutputPort("phase"), supervisor.GetInputPort("human_phase"))
     builder.Connect(
@@ -296,19 +296,13 @@ def collaborate(
     return MethodWiring(statuses, controller, human, perception, segmenter, supervisor, inference)
 
 
-def _add_inference(
-    builder: DiagramBuilder,
-    handles: SceneHandles,
-    scenario: Scenario,
-    perception,
-    segmenter,
-    supervisor,
+def add_intent_chain(
+    builder: DiagramBuilder, scenario: Scenario, n: int, sensors, reach_gate
 ) -> IntentHandles:
-    """The prior mixture and the ABC estimator on the perception streams, the posterior to the
-    supervisor."""
-
+    """The prior mixture and the ABC estimator on the perception streams ``sensors`` (a
+    :class:`~diagrams.human_side.PerceptionPorts`) and the segmenter's ``reach_gate``: the
+    robot's inference chain, the same in the simulation and in ``hrc serve``."""
     s = scenario.scene
-    n = len(handles.cube_bodies)
     period = 1.0 / scenario.estimator.observation_rate_hz
     abc = grid_abc_for(scenario)
     prior = builder.AddNamedSystem(
@@ -330,22 +324,43 @@ def _add_inference(
             period=period,
         ),
     )
-    builder.Connect(perception.human_pose, prior.GetInputPort("human_pose"))
-    builder.Connect(perception.gaze_ray, prior.GetInputPort("gaze_ray"))
-    builder.Connect(perception.object_positions, prior.GetInputPort("object_positions"))
-    builder.Connect(perception.object_confidence, prior.GetInputPort("object_confidence"))
+    builder.Connect(sensors.human_pose, prior.GetInputPort("human_pose"))
+    builder.Connect(sensors.gaze_ray, prior.GetInputPort("gaze_ray"))
+    builder.Connect(sensors.object_positions, prior.GetInputPort("object_positions"))
+    builder.Connect(sensors.object_confidence, prior.GetInputPort("object_confidence"))
     # Evaluated only when the posterior is (the supervisor reads it when it decides).
     builder.Connect(
         prior.GetOutputPort("prior_log_weights"), estimator.GetInputPort("prior_log_weights")
     )
-    builder.Connect(perception.hand_position, estimator.GetInputPort("hand_position"))
-    builder.Connect(segmenter.GetOutputPort("reach_gate"), estimator.GetInputPort("reach_gate"))
-    builder.Connect(perception.object_positions, estimator.GetInputPort("object_positions"))
+    builder.Connect(sensors.hand_position, estimator.GetInputPort("hand_position"))
+    builder.Connect(reach_gate, estimator.GetInputPort("reach_gate"))
+    builder.Connect(sensors.object_positions, estimator.GetInputPort("object_positions"))
+    return IntentHandles(prior, estimator)
+
+
+def add_inference(
+    builder: DiagramBuilder,
+    handles: SceneHandles,
+    scenario: Scenario,
+    perception,
+    segmenter,
+    supervisor,
+) -> IntentHandles | None:
+    """The in-process robot side: :func:`add_intent_chain` on the perception streams, the
+    posterior to the supervisor. (``hrc simulate --lcm`` swaps it for LCM publishers and a
+    receiver of ``hrc serve``'s replies, :func:`diagrams.serve.lcm_inference`.)"""
+    inference = add_intent_chain(
+        builder,
+        scenario,
+        len(handles.cube_bodies),
+        perception,
+        segmenter.GetOutputPort("reach_gate"),
+    )
     builder.Connect(
-        estimator.GetOutputPort("object_probabilities"),
+        inference.estimator.GetOutputPort("object_probabilities"),
         supervisor.GetInputPort("object_probabilities"),
     )
-    return IntentHandles(prior, estimator)
+    return inference
 
 
 def turn_taking(
@@ -356,10 +371,15 @@ def turn_taking(
 
 
 def intent(
-    builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment
+    builder: DiagramBuilder,
+    handles: SceneHandles,
+    scenario: Scenario,
+    attachment,
+    inference_builder=None,
 ) -> MethodWiring:
-    """The ``Intent`` method: :func:`collaborate` with the prior and the ABC estimator."""
-    return collaborate(builder, handles, scenario, attachment, infer=True)
+    """The ``Intent`` method: :func:`collaborate` with the prior and the ABC estimator
+    (``inference_builder``: in process by default, see :func:`add_inference`)."""
+    return collaborate(builder, handles, scenario, attachment, True, inference_builder)
 
 
 def method_name(method) -> str:
