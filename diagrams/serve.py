@@ -12,8 +12,8 @@
   writes the frame to the Diagram's input and advances the ``Simulator`` to half a period
   past it. The clock so follows the message timestamps: the service runs as fast as frames come
   (real time against a live sender), never ahead of its data, and each frame is processed once,
-  in order. A restart of the sender (timestamps back by more than ``restart_after``)
-  re-initialises the Context at the new first frame; a restart of the service starts at the
+  in order. A restart of the sender (timestamps back by more than ``restart_after``; or
+  forwards, after every stream paused) re-initialises the Context at the new first frame; a restart of the service starts at the
   first frame it hears.
 * :func:`lcm_inference`: ``hrc simulate --lcm``'s robot side: the simulated sensors published
   on the same channels, and the supervisor reading the service's replies
@@ -179,7 +179,7 @@ class Service:
                 self.inbox.counts.malformed += 1
                 return
             if self.inbox.receive(stream, t, values) == "restart":
-                self.log(f"hrc serve: timestamps jumped back to {t:.3f} s: a new session")
+                self.log(f"hrc serve: timestamps jumped to {t:.3f} s: a new session")
 
         return receive
 

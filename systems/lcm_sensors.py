@@ -12,8 +12,9 @@ pelvis), ``objects`` (4 m: each cube's measured centre, then each confidence).
 * :class:`SensorInbox`: the plain core of a live service's input: the newest frame per stream
   by timestamp, duplicates, out-of-order and late messages ignored and counted, gaps counted as
   dropped frames, a stream with nothing newer than ``stale_after`` s marked stale (its values
-  NaN), a jump of the timestamps backwards by more than ``restart_after`` s read as a restart
-  of the sender (a new session: the service re-initialises). It decides when a frame is
+  NaN), a jump of the timestamps by more than ``restart_after`` s (backwards: the sender
+  restarted; forwards: every stream paused) read as a new session (the service
+  re-initialises there rather than step through the gap). It decides when a frame is
   complete (:meth:`SensorInbox.ready`), so each frame is processed once, in order, whatever the
   wall clock does.
 * :class:`IntentReceiver`: the remote estimator's per-cube probabilities as an input to the
@@ -116,9 +117,9 @@ class InboxCounts:
     duplicates: int = 0  # a frame of a stream already received
     out_of_order: int = 0  # older than the stream's newest frame: ignored
     late: int = 0  # newer than the stream's newest, but its frame was already processed
-    dropped: int = 0  # frames missing between two of a stream's messages
+    dropped: int = 0  # frames missing between two of a stream's messages (ignored ones too)
     malformed: int = 0  # undecodable, or of the wrong size: ignored
-    restarts: int = 0  # timestamp jumps backwards: the sender restarted
+    restarts: int = 0  # timestamp jumps (backwards: the sender restarted): new sessions
     frames: int = 0  # frames processed
     stale_frames: int = 0  # processed frames with at least one stale stream
 
@@ -133,8 +134,8 @@ class SensorInbox:
     ``stale_after``: a stream whose newest frame is older than this (s, message time) is stale;
     ``max_lag``: a frame is processed once every stream has reached it, or once any stream is
     this far (s) ahead of it (a dropped, late or stopped stream waits no longer);
-    ``restart_after``: a message this far (s) behind the last processed frame starts a new
-    session.
+    ``restart_after``: a message this far (s) behind or ahead of the last processed frame
+    starts a new session.
     """
 
     def __init__(
@@ -173,7 +174,7 @@ class SensorInbox:
         self.counts.received += 1
         k = self.tick(t)
         verdict = "new"
-        if self.processed is not None and k < self.processed - self.restart_frames:
+        if self.processed is not None and abs(k - self.processed) > self.restart_frames:
             self.counts.restarts += 1
             self.session += 1
             self._new_session()
