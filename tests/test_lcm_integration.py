@@ -1,5 +1,6 @@
 """``hrc simulate --lcm`` and ``hrc serve`` as two processes on localhost against the in-process
-Diagram: the same per-cube probabilities frame by frame and the same task events.
+Diagram, on a two-cube scene the robot and the person finish in under 5 s: the same per-cube
+probabilities frame by frame, the same task events and the same T.
 
 Skipped, saying why, where UDP multicast on localhost does not carry a message between two
 processes (some sandboxes)."""
@@ -20,7 +21,7 @@ from diagrams.collaboration import simulate
 from diagrams.scenario import SCENARIOS_DIR, load_scenario
 from systems.lcm_sensors import CHANNELS, PUBLISH_OFFSET, decode_signal
 
-DURATION = 4.0
+DURATION = 10.0  # a timeout: the task ends before
 # The service's replies equal the in-process estimator's outputs to this (float rounding of
 # the same arithmetic); the closed loop sees them with no more than a frame's delay.
 TOLERANCE = 1e-9
@@ -73,8 +74,9 @@ class _Listener:
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     text = (SCENARIOS_DIR / "test_collab_6.yaml").read_text()
-    path = tmp_path_factory.mktemp("lcm") / "intent6.yaml"
-    path.write_text(text.replace("!TurnTaking {}", "!Intent {}"))
+    path = tmp_path_factory.mktemp("lcm") / "intent2.yaml"
+    text = text.replace("!TurnTaking {}", "!Intent {}").replace("cube_count: 6", "cube_count: 2")
+    path.write_text(text)
     return path
 
 
@@ -142,10 +144,10 @@ def test_simulate_over_lcm_matches_in_process(scene, tmp_path):
     finally:
         serve.send_signal(2)
         log, _ = serve.communicate(timeout=60)
-    n = 6
+    n = 2
     assert "frames" in log and "restarts 0" in log, log
-    frames = int(round(DURATION * 30))  # the frames before DURATION, the last published too
-    assert len(reference) == frames
+    assert result.success and len(reference) > 100
+    frames = len(reference)
     assert len(replies) >= frames, (len(replies), log)
     replies = replies[:frames]
     assert np.allclose(replies[:, 0], reference[:, 0], atol=1e-6)
@@ -154,4 +156,4 @@ def test_simulate_over_lcm_matches_in_process(scene, tmp_path):
     assert np.all(replies[:, n + 2 :] == 0.0)  # no stream was stale
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["phases"] == result.run_summary().phases
-    assert summary["T"] == result.run_summary().T
+    assert summary["success"] and summary["T"] == result.run_summary().T

@@ -102,7 +102,9 @@ def test_serve_survives_faults_and_restarts(scenario):
     assert any("new session" in line for line in logged)
     again = feed.replies[before:]
     assert [t for t, _ in again] == [t for t, _ in clean]
-    assert all(np.array_equal(a, b, equal_nan=True) for (_, a), (_, b) in zip(again, clean))
+    assert all(
+        np.array_equal(a, b, equal_nan=True) for (_, a), (_, b) in zip(again, clean, strict=True)
+    )
     # the service restarts: a new one joins the stream at frame 20 and answers from there
     fresh = Service(scenario, "memq://", log=logged.append)
     late = Feed(fresh)
