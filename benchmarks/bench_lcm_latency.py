@@ -93,6 +93,7 @@ def main():
     serve = subprocess.Popen(
         [sys.executable, "-m", "diagrams.cli", "serve", args.scenario, "--lcm-url", URL],
         stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
         text=True,
     )
     try:
