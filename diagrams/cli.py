@@ -47,6 +47,7 @@ def _simulate(args) -> int:
     if args.html:
         writable_file(args.html, "--html")
     scenario = load_scenario(args.scenario, args.set)
+    robot_side = _lcm_robot_side(args, scenario)
     duration = scenario.duration if args.duration is None else args.duration
     meshcat = None
     if args.meshcat:
@@ -89,7 +90,7 @@ def _simulate(args) -> int:
             html=html,
             progress=progress,
             before_replay=finish,
-            inference_builder=_lcm_robot_side(args, scenario),
+            inference_builder=robot_side,
         )
     summary = written["summary"]
     print(
@@ -114,6 +115,17 @@ def _simulate(args) -> int:
     return 0
 
 
+def _lcm_url(url: str) -> str:
+    """``url`` when it names an LCM Drake can open (UDP multicast with its port, or memq://);
+    Drake itself only prints an error and goes on with an LCM that carries nothing."""
+    import re
+
+    m = re.fullmatch(r"udpm://\d{1,3}(?:\.\d{1,3}){3}:(\d{1,5})(?:\?[\w=&.]*)?", url)
+    if not (url.startswith("memq://") or (m and 0 < int(m.group(1)) < 65536)):
+        raise ScenarioError(f"--lcm-url: not udpm://GROUP:PORT[?ttl=0] or memq://, got {url!r}")
+    return url
+
+
 def _lcm_robot_side(args, scenario):
     """``--lcm``: the robot side of ``hrc serve`` over LCM (None: in process)."""
     if not args.lcm:
@@ -127,7 +139,7 @@ def _lcm_robot_side(args, scenario):
         raise ScenarioError("--lcm: needs supervisor.method !Intent (the robot side it serves)")
     if not args.reply_timeout > 0:
         raise ScenarioError(f"--reply-timeout: must be positive, got {args.reply_timeout}")
-    return lcm_inference(DrakeLcm(args.lcm_url), args.reply_timeout)
+    return lcm_inference(DrakeLcm(_lcm_url(args.lcm_url)), args.reply_timeout)
 
 
 def _serve(args) -> int:
@@ -137,8 +149,9 @@ def _serve(args) -> int:
         raise ScenarioError(f"--duration: must be positive, got {args.duration}")
     if not args.stale_after > 0:
         raise ScenarioError(f"--stale-after: must be positive, got {args.stale_after}")
+    url = _lcm_url(args.lcm_url)
     scenario = load_scenario(args.scenario, args.set)
-    service = Service(scenario, args.lcm_url, stale_after=args.stale_after)
+    service = Service(scenario, url, stale_after=args.stale_after)
     print(f"hrc serve: listening on {args.lcm_url}", flush=True)
     service.run(args.duration)
     return 0
@@ -153,6 +166,7 @@ def _replay_sensors(args) -> int:
 
     if not args.rate > 0:
         raise ScenarioError(f"--rate: must be positive, got {args.rate}")
+    _lcm_url(args.lcm_url)
     scenario = load_scenario(args.scenario, args.set)
     try:
         times, frames = sensor_frames(scenario, args.file, args.objects, args.gaze)
