@@ -21,6 +21,7 @@ from systems.gaze_behaviour import GazeBehaviour
 from systems.gaze_tracker import TrackerParams
 from systems.grid_abc import GridAbc
 from systems.human_arm_generator import GeneratorParams
+from systems.lcm_sensors import InboxParams
 from systems.packing_task import BoxRegion
 from systems.perception import MocapParams, ObjectParams
 from systems.phase_segmenter import SegmenterParams
@@ -271,3 +272,9 @@ def separation_parameters(scenario) -> SeparationParameters:
         slowdown_band=safety.slowdown_band,
         robot_speed=safety.robot_speed if safety.robot_speed > 0 else scenario.robot.tcp_speed,
     )
+
+
+def inbox_params(scenario) -> InboxParams:
+    """The live service's inbox thresholds (``lcm`` section)."""
+    c = scenario.lcm
+    return InboxParams(stale_after=c.stale_after, max_lag=c.max_lag, restart_after=c.restart_after)

@@ -22,9 +22,6 @@ from diagrams.layout import LayoutError
 from diagrams.outputs import atomic_path, writable_file, writable_folder
 from diagrams.scenario import MAX_DURATION, SCENARIOS_DIR, load_scenario
 
-LCM_URL = "udpm://239.255.76.67:7671?ttl=0"  # systems.lcm_sensors.DEFAULT_URL
-STALE_AFTER = 0.5  # diagrams.serve.STALE_AFTER
-
 # What ``hrc --help`` says first (plain text: argparse prints it as it is).
 DESCRIPTION = (
     "Simulate a person and a UR5e robot packing cubes into a box, the robot predicting the "
@@ -115,15 +112,24 @@ def _simulate(args) -> int:
     return 0
 
 
-def _lcm_url(url: str) -> str:
-    """``url`` when it names an LCM Drake can open (UDP multicast with its port, or memq://);
-    Drake itself only prints an error and goes on with an LCM that carries nothing."""
-    import re
+def _lcm_options(args, scenario) -> None:
+    """The LCM options into ``scenario.lcm``, each checked (one line naming the option)."""
+    from diagrams.scenario import lcm_problems
 
-    m = re.fullmatch(r"udpm://\d{1,3}(?:\.\d{1,3}){3}:(\d{1,5})(?:\?[\w=&.]*)?", url)
-    if not (url.startswith("memq://") or (m and 0 < int(m.group(1)) < 65536)):
-        raise ScenarioError(f"--lcm-url: not udpm://GROUP:PORT[?ttl=0] or memq://, got {url!r}")
-    return url
+    options = {
+        "url": "--lcm-url",
+        "stale_after": "--stale-after",
+        "reply_timeout": "--reply-timeout",
+    }
+    given = {}
+    for field, option in options.items():
+        value = getattr(args, option[2:].replace("-", "_"), None)
+        if value is not None:
+            setattr(scenario.lcm, field, value)
+            given[f"lcm.{field}"] = option
+    problems = [f"{given.get(field, field)}: {what}" for field, what in lcm_problems(scenario.lcm)]
+    if problems:
+        raise ScenarioError("\n".join(problems))
 
 
 def _lcm_robot_side(args, scenario):
@@ -137,9 +143,8 @@ def _lcm_robot_side(args, scenario):
 
     if method_name(scenario.supervisor.method) != "intent":
         raise ScenarioError("--lcm: needs supervisor.method !Intent (the robot side it serves)")
-    if not args.reply_timeout > 0:
-        raise ScenarioError(f"--reply-timeout: must be positive, got {args.reply_timeout}")
-    return lcm_inference(DrakeLcm(_lcm_url(args.lcm_url)), args.reply_timeout)
+    _lcm_options(args, scenario)
+    return lcm_inference(DrakeLcm(scenario.lcm.url), scenario.lcm.reply_timeout)
 
 
 def _serve(args) -> int:
@@ -147,12 +152,10 @@ def _serve(args) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ScenarioError(f"--duration: must be positive, got {args.duration}")
-    if not args.stale_after > 0:
-        raise ScenarioError(f"--stale-after: must be positive, got {args.stale_after}")
-    url = _lcm_url(args.lcm_url)
     scenario = load_scenario(args.scenario, args.set)
-    service = Service(scenario, url, stale_after=args.stale_after)
-    print(f"hrc serve: listening on {args.lcm_url}", flush=True)
+    _lcm_options(args, scenario)
+    service = Service(scenario)
+    print(f"hrc serve: listening on {scenario.lcm.url}", flush=True)
     service.run(args.duration)
     return 0
 
@@ -166,16 +169,17 @@ def _replay_sensors(args) -> int:
 
     if not args.rate > 0:
         raise ScenarioError(f"--rate: must be positive, got {args.rate}")
-    _lcm_url(args.lcm_url)
     scenario = load_scenario(args.scenario, args.set)
+    _lcm_options(args, scenario)
     try:
         times, frames = sensor_frames(scenario, args.file, args.objects, args.gaze)
     except InputError as e:
         raise ScenarioError(str(e)) from None
+    url = scenario.lcm.url
     sent = replay_sensors(
-        DrakeLcm(args.lcm_url), times, frames, args.rate, stream_names(cube_count(scenario))
+        DrakeLcm(url), times, frames, args.rate, stream_names(cube_count(scenario))
     )
-    print(f"replayed {sent} frames ({times[-1]:.2f} s) on {args.lcm_url}")
+    print(f"replayed {sent} frames ({times[-1]:.2f} s) on {url}")
     return 0
 
 
@@ -542,18 +546,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--out", help="directory for summary.json (default: none written)")
     lcm = argparse.ArgumentParser(add_help=False)
-    lcm.add_argument("--lcm-url", default=LCM_URL, help="LCM URL (ttl=0: this host only)")
+    lcm.add_argument("--lcm-url", help="LCM URL (default: the scenario's lcm.url)")
     sim.add_argument(
         "--lcm",
         action="store_true",
         help="publish the sensors and read the robot side from `hrc serve` (default: in process)",
     )
-    sim.add_argument("--lcm-url", default=LCM_URL, help="LCM URL of --lcm")
+    sim.add_argument("--lcm-url", help="LCM URL of --lcm (default: the scenario's lcm.url)")
     sim.add_argument(
         "--reply-timeout",
         type=float,
-        default=30.0,
-        help="--lcm: wall seconds to wait for the service's reply to a frame",
+        help="--lcm: wall s to wait for each reply (default: the scenario's lcm.reply_timeout)",
     )
     sim.set_defaults(func=_simulate)
     srv = sub.add_parser(
@@ -564,8 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument(
         "--stale-after",
         type=float,
-        default=STALE_AFTER,
-        help="a stream with nothing newer than this (s) is stale",
+        help="a stream with nothing this recent (s) is stale (default: lcm.stale_after)",
     )
     srv.set_defaults(func=_serve)
     rs = sub.add_parser(

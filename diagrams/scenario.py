@@ -410,6 +410,22 @@ class VisualizationConfig:
     show_collision: bool = False
 
 
+@dc.dataclass
+class LcmConfig:
+    """The robot's side as a live service over LCM (``hrc serve``, ``hrc simulate --lcm``)."""
+
+    # LCM URL: UDP multicast on this host only (ttl=0), or memq:// (one process).
+    url: str = "udpm://239.255.76.67:7671?ttl=0"
+    # A sensor stream with nothing newer than this (s, message time) is stale.
+    stale_after: float = 0.5
+    # A frame waits for a late or stopped stream while another is at most this far ahead, s.
+    max_lag: float = 0.1
+    # A timestamp jump longer than this (s, either way) starts a new session.
+    restart_after: float = 1.0
+    # hrc simulate --lcm: wall seconds to wait for the service's reply to a frame.
+    reply_timeout: float = 30.0
+
+
 def _default_plant_config() -> MultibodyPlantConfig:
     # The plant steps at the human-arm generator's 120 Hz (the paper's rate); the generator's
     # update falls just before each step (diagrams/human_side.py), so each step applies the
@@ -438,6 +454,7 @@ class Scenario:
     estimator: EstimatorConfig = dc.field(default_factory=EstimatorConfig)
     supervisor: SupervisorConfig = dc.field(default_factory=SupervisorConfig)
     visualization: VisualizationConfig = dc.field(default_factory=VisualizationConfig)
+    lcm: LcmConfig = dc.field(default_factory=LcmConfig)
     # Drake's plant settings: discrete SAP at the arm generator's 120 Hz by default.
     plant_config: MultibodyPlantConfig = dc.field(default_factory=_default_plant_config)
     # Drake's simulator settings (target_realtime_rate 0: as fast as possible).
@@ -818,6 +835,26 @@ def _raise(errors: list[str], source: str) -> None:
         raise ScenarioError(f"{source}: " + f"\n{source}: ".join(errors))
 
 
+_LCM_URL = re.compile(r"udpm://\d{1,3}(?:\.\d{1,3}){3}:(\d{1,5})(?:\?[\w=&.]*)?|memq://.*")
+
+
+def lcm_problems(c: LcmConfig) -> list[tuple[str, str]]:
+    """(field, what is wrong) of each bad ``lcm`` field (Drake only prints an error for a URL
+    it cannot open and goes on with an LCM that carries nothing)."""
+    out = []
+    m = _LCM_URL.fullmatch(c.url)
+    if not m or (m.group(1) is not None and not 0 < int(m.group(1)) < 65536):
+        out.append(("lcm.url", f"not udpm://GROUP:PORT[?ttl=0] or memq://, got {c.url!r}"))
+    for name, hi in (("stale_after", 60.0), ("restart_after", 3600.0), ("reply_timeout", 3600.0)):
+        v = getattr(c, name)
+        if not 0 < v <= hi:
+            out.append((f"lcm.{name}", f"must be in (0, {hi:g}] s, got {v}"))
+    bound = min(v for v in (c.stale_after, c.restart_after, math.inf) if 0 < v)  # valid ones
+    if not 0 < c.max_lag <= bound:
+        out.append(("lcm.max_lag", f"must be positive, at most lcm.stale_after, got {c.max_lag}"))
+    return out
+
+
 def uses_estimator(scenario: Scenario) -> bool:
     """Whether the scenario's method runs the intent estimator (and so needs its surrogate)."""
     return isinstance(scenario.supervisor.method, Intent)
@@ -855,6 +892,7 @@ def validate_scenario(
         "visualization.publish_period",
         f"must be positive, got {scenario.visualization.publish_period}",
     )
+    errors += [f"{field}: {message}" for field, message in lcm_problems(scenario.lcm)]
     _validate_drake_configs(scenario, errors)
     _raise(errors, source)
     if estimator is None:

@@ -37,7 +37,7 @@ from pydrake.systems.lcm import LcmPublisherSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer, ZeroOrderHold
 
 from diagrams import human_side, methods, predict
-from diagrams.adapters import person_pose
+from diagrams.adapters import inbox_params, person_pose
 from diagrams.scenario import Scenario
 from systems.abc_intent_estimator import STATUS_NAMES
 from systems.lcm_sensors import (
@@ -52,11 +52,6 @@ from systems.lcm_sensors import (
     stream_names,
     stream_sizes,
 )
-
-#: Defaults of the service's fault handling (message time, s).
-STALE_AFTER = 0.5
-MAX_LAG = 0.1
-RESTART_AFTER = 1.0
 
 
 def cube_count(scenario: Scenario) -> int:
@@ -143,23 +138,15 @@ def MakeServeDiagram(scenario: Scenario, lcm) -> ServeDiagram:
 
 
 class Service:
-    """``hrc serve``'s loop (module doc). ``log``: where its lines go (counts, sessions)."""
+    """``hrc serve``'s loop (module doc) on ``scenario.lcm``'s URL with its thresholds.
+    ``log``: where its lines go (counts, sessions)."""
 
-    def __init__(
-        self,
-        scenario: Scenario,
-        url: str,
-        stale_after: float = STALE_AFTER,
-        max_lag: float = MAX_LAG,
-        restart_after: float = RESTART_AFTER,
-        log: Callable[[str], None] = print,
-    ):
-        self.lcm = DrakeLcm(url)
+    def __init__(self, scenario: Scenario, log: Callable[[str], None] = print):
+        self.lcm = DrakeLcm(scenario.lcm.url)
         self.built = MakeServeDiagram(scenario, self.lcm)
-        self.inbox = SensorInbox(
-            self.built.sizes, self.built.period, stale_after, max_lag, restart_after
-        )
-        self.stale_after = float(stale_after)
+        params = inbox_params(scenario)
+        self.inbox = SensorInbox(self.built.sizes, self.built.period, params)
+        self.stale_after = params.stale_after
         self.log = log
         self.simulator = Simulator(self.built.diagram)
         self.context = self.simulator.get_mutable_context()

@@ -48,8 +48,6 @@ CHANNELS = {
 #: Publishers run this long (s) after each frame: Drake handles a time's publish events before
 #: its discrete updates, so a publish at the frame itself would show the previous frame.
 PUBLISH_OFFSET = 1e-4
-#: LCM on this host only (ttl=0); LCM's default group, another port.
-DEFAULT_URL = "udpm://239.255.76.67:7671?ttl=0"
 
 
 def stream_names(max_objects: int) -> dict[str, list[str]]:
@@ -109,6 +107,15 @@ class SignalEncoder(LeafSystem):
         output.set_value(msg)
 
 
+@dc.dataclass(frozen=True)
+class InboxParams:
+    """The inbox's thresholds, s of message time (:class:`SensorInbox`)."""
+
+    stale_after: float = 0.5
+    max_lag: float = 0.1
+    restart_after: float = 1.0
+
+
 @dc.dataclass
 class InboxCounts:
     """What a live service saw (per session and in total over restarts)."""
@@ -131,26 +138,20 @@ class SensorInbox:
     """The newest sensor frames by timestamp and the counts of what else came (module doc).
 
     ``sizes``: each stream's size (:func:`stream_sizes`); ``period``: the observation period;
-    ``stale_after``: a stream whose newest frame is older than this (s, message time) is stale;
+    ``params``: ``stale_after``: a stream whose newest frame is older than this is stale;
     ``max_lag``: a frame is processed once every stream has reached it, or once any stream is
-    this far (s) ahead of it (a dropped, late or stopped stream waits no longer);
-    ``restart_after``: a message this far (s) behind or ahead of the last processed frame
-    starts a new session.
+    this far ahead of it (a dropped, late or stopped stream waits no longer);
+    ``restart_after``: a message this far behind or ahead of the last processed frame starts a
+    new session.
     """
 
-    def __init__(
-        self,
-        sizes: dict[str, int],
-        period: float,
-        stale_after: float = 0.5,
-        max_lag: float = 0.1,
-        restart_after: float = 1.0,
-    ):
+    def __init__(self, sizes: dict[str, int], period: float, params: InboxParams | None = None):
+        p = params or InboxParams()
         self.sizes = dict(sizes)
         self.period = float(period)
-        self.stale_frames = int(round(stale_after / self.period))
-        self.lag_frames = max(1, int(round(max_lag / self.period)))
-        self.restart_frames = int(round(restart_after / self.period))
+        self.stale_frames = int(round(p.stale_after / self.period))
+        self.lag_frames = max(1, int(round(p.max_lag / self.period)))
+        self.restart_frames = int(round(p.restart_after / self.period))
         self.counts = InboxCounts()
         self.session = 0
         self._new_session()

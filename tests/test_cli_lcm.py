@@ -4,14 +4,8 @@ options are one line and exit 2; a replay publishes every frame."""
 import pytest
 from drake import lcmt_drake_signal
 
-from diagrams import cli, serve
+from diagrams import cli
 from diagrams.scenario import SCENARIOS_DIR
-from systems import lcm_sensors
-
-
-def test_the_cli_defaults_are_the_modules():
-    assert cli.LCM_URL == lcm_sensors.DEFAULT_URL
-    assert cli.STALE_AFTER == serve.STALE_AFTER
 
 
 @pytest.mark.parametrize(

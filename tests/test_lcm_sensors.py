@@ -8,6 +8,7 @@ from pydrake.systems.analysis import Simulator
 
 from systems.lcm_sensors import (
     STREAMS,
+    InboxParams,
     IntentReceiver,
     SensorInbox,
     SignalEncoder,
@@ -40,7 +41,7 @@ def test_signal_encoder_stamps_the_context_time():
 
 
 def _inbox(**kw):
-    return SensorInbox({"hand": 3, "gaze": 6}, PERIOD, **kw)
+    return SensorInbox({"hand": 3, "gaze": 6}, PERIOD, InboxParams(**kw))
 
 
 def _frame(inbox, k, streams=("hand", "gaze"), value=None):

@@ -2,13 +2,15 @@
 that pauses, a restart of the sender and of the service. Messages go through an in-memory LCM
 (``memq://``): the same code path as UDP, with no network."""
 
+import dataclasses as dc
+
 import numpy as np
 import pytest
 
 from diagrams import layout
 from diagrams.adapters import person_pose
 from diagrams.human_side import home_hand_position
-from diagrams.scenario import SCENARIOS_DIR, load_scenario
+from diagrams.scenario import SCENARIOS_DIR, LcmConfig, load_scenario
 from diagrams.serve import Service, sensor_frames
 from systems.lcm_sensors import CHANNELS, STREAMS, decode_signal, encode_signal
 
@@ -67,7 +69,8 @@ class Feed:
 
 def test_serve_survives_faults_and_restarts(scenario):
     logged = []
-    service = Service(scenario, "memq://", stale_after=0.3, log=logged.append)
+    scenario = dc.replace(scenario, lcm=LcmConfig(url="memq://", stale_after=0.3))
+    service = Service(scenario, log=logged.append)
     feed = Feed(service)
     data = frames(scenario)
     for k in range(45):  # session A, clean
@@ -106,7 +109,7 @@ def test_serve_survives_faults_and_restarts(scenario):
         np.array_equal(a, b, equal_nan=True) for (_, a), (_, b) in zip(again, clean, strict=True)
     )
     # the service restarts: a new one joins the stream at frame 20 and answers from there
-    fresh = Service(scenario, "memq://", log=logged.append)
+    fresh = Service(scenario, log=logged.append)
     late = Feed(fresh)
     for k in range(20, 45):
         late.send(k, data[k])
