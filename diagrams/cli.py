@@ -44,6 +44,7 @@ def _simulate(args) -> int:
     if args.html:
         writable_file(args.html, "--html")
     scenario = load_scenario(args.scenario, args.set)
+    robot_side = _lcm_robot_side(args, scenario)
     duration = scenario.duration if args.duration is None else args.duration
     meshcat = None
     if args.meshcat:
@@ -80,7 +81,13 @@ def _simulate(args) -> int:
     with contextlib.ExitStack() as stack:  # the replay appears whole, or not at all
         html = stack.enter_context(atomic_path(args.html)) if args.html else None
         result = simulate(
-            scenario, duration, meshcat=meshcat, html=html, progress=progress, before_replay=finish
+            scenario,
+            duration,
+            meshcat=meshcat,
+            html=html,
+            progress=progress,
+            before_replay=finish,
+            inference_builder=robot_side,
         )
     summary = written["summary"]
     print(
@@ -102,6 +109,77 @@ def _simulate(args) -> int:
         input("Meshcat is still serving; press Enter to quit. ")
     elif args.meshcat:
         time.sleep(1.0)
+    return 0
+
+
+def _lcm_options(args, scenario) -> None:
+    """The LCM options into ``scenario.lcm``, each checked (one line naming the option)."""
+    from diagrams.scenario import lcm_problems
+
+    options = {
+        "url": "--lcm-url",
+        "stale_after": "--stale-after",
+        "reply_timeout": "--reply-timeout",
+    }
+    given = {}
+    for field, option in options.items():
+        value = getattr(args, option[2:].replace("-", "_"), None)
+        if value is not None:
+            setattr(scenario.lcm, field, value)
+            given[f"lcm.{field}"] = option
+    problems = [f"{given.get(field, field)}: {what}" for field, what in lcm_problems(scenario.lcm)]
+    if problems:
+        raise ScenarioError("\n".join(problems))
+
+
+def _lcm_robot_side(args, scenario):
+    """``--lcm``: the robot side of ``hrc serve`` over LCM (None: in process)."""
+    if not args.lcm:
+        return None
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.methods import method_name
+    from diagrams.serve import lcm_inference
+
+    if method_name(scenario.supervisor.method) != "intent":
+        raise ScenarioError("--lcm: needs supervisor.method !Intent (the robot side it serves)")
+    _lcm_options(args, scenario)
+    return lcm_inference(DrakeLcm(scenario.lcm.url), scenario.lcm.reply_timeout)
+
+
+def _serve(args) -> int:
+    from diagrams.serve import Service
+
+    if args.duration is not None and not args.duration > 0:
+        raise ScenarioError(f"--duration: must be positive, got {args.duration}")
+    scenario = load_scenario(args.scenario, args.set)
+    _lcm_options(args, scenario)
+    service = Service(scenario)
+    print(f"hrc serve: listening on {scenario.lcm.url}", flush=True)
+    service.run(args.duration)
+    return 0
+
+
+def _replay_sensors(args) -> int:
+    from pydrake.lcm import DrakeLcm
+
+    from diagrams.predict import InputError
+    from diagrams.serve import cube_count, replay_sensors, sensor_frames
+    from systems.lcm_sensors import stream_names
+
+    if not args.rate > 0:
+        raise ScenarioError(f"--rate: must be positive, got {args.rate}")
+    scenario = load_scenario(args.scenario, args.set)
+    _lcm_options(args, scenario)
+    try:
+        times, frames = sensor_frames(scenario, args.file, args.objects, args.gaze)
+    except InputError as e:
+        raise ScenarioError(str(e)) from None
+    url = scenario.lcm.url
+    sent = replay_sensors(
+        DrakeLcm(url), times, frames, args.rate, stream_names(cube_count(scenario))
+    )
+    print(f"replayed {sent} frames ({times[-1]:.2f} s) on {url}")
     return 0
 
 
@@ -467,7 +545,41 @@ def build_parser() -> argparse.ArgumentParser:
         "--html", help="write a self-contained Meshcat replay to this file (default: none)"
     )
     sim.add_argument("--out", help="directory for summary.json (default: none written)")
+    lcm = argparse.ArgumentParser(add_help=False)
+    lcm.add_argument("--lcm-url", help="LCM URL (default: the scenario's lcm.url)")
+    sim.add_argument(
+        "--lcm",
+        action="store_true",
+        help="publish the sensors and read the robot side from `hrc serve` (default: in process)",
+    )
+    sim.add_argument("--lcm-url", help="LCM URL of --lcm (default: the scenario's lcm.url)")
+    sim.add_argument(
+        "--reply-timeout",
+        type=float,
+        help="--lcm: wall s to wait for each reply (default: the scenario's lcm.reply_timeout)",
+    )
     sim.set_defaults(func=_simulate)
+    srv = sub.add_parser(
+        "serve", help="the robot's side as a live service over LCM", parents=[overrides, lcm]
+    )
+    srv.add_argument("scenario", help="scenario YAML file, e.g. scenarios/intent.yaml")
+    srv.add_argument("--duration", type=float, help="wall seconds to serve (default: forever)")
+    srv.add_argument(
+        "--stale-after",
+        type=float,
+        help="a stream with nothing this recent (s) is stale (default: lcm.stale_after)",
+    )
+    srv.set_defaults(func=_serve)
+    rs = sub.add_parser(
+        "replay-sensors",
+        help="play a recording (hrc predict's formats) onto the sensor channels",
+        parents=[scenario, lcm],
+    )
+    rs.add_argument("file", help="hand CSV: t,x,y,z, any rate")
+    rs.add_argument("--objects", required=True, help="cube CSV: name,x,y,z")
+    rs.add_argument("--gaze", help="gaze CSV: t,ox,oy,oz,dx,dy,dz, any rate")
+    rs.add_argument("--rate", type=float, default=1.0, help="playback speed (1: real time)")
+    rs.set_defaults(func=_replay_sensors)
     ds = sub.add_parser(
         "dataset",
         help="generate the generator's reach dataset (resumable)",
