@@ -170,6 +170,7 @@ def human_behaviour(scenario) -> HumanBehaviour:
     h, s = scenario.human, scenario.scene
     return HumanBehaviour(
         gaze=gaze_behaviour(scenario),
+        next_lead=float(h.gaze_next_lead),
         robot_near=float(h.gaze_robot_near),
         grasp_dwell=h.grasp_dwell,
         release_dwell=h.release_dwell,

@@ -113,12 +113,17 @@ class HumanConfig:
     home_posture: list[float] = dc.field(
         default_factory=lambda: list(human_model.HOME_POSTURE), metadata=_shape(9)
     )
-    # The simulated person's task behaviour (systems/simulated_human.py), calibrated so that
-    # alone it packs 16 cubes in the paper's 57 s (benchmarks/bench_solo_human.py).
+    # The simulated person's task behaviour (systems/simulated_human.py); alone it packs 16
+    # cubes in about 51 s against the paper's 57 s (benchmarks/bench_solo_human.py).
     # Gaze around a reach (systems/gaze_behaviour.py). The first fixation on the target leads the
     # hand by this long, s, uniform (about 0.5 s: Land, Mennie & Rusted 1999; Johansson et al.
     # 2001); gaze leaves it for the box as the grasp closes.
     gaze_lead: list[float] = dc.field(default_factory=lambda: [0.4, 0.7], metadata=_shape(2))
+    # Gaze leaves for the next cube this long, s, before the retreat from the box ends (about
+    # 0.6 s before the current action ends: Land, Mennie & Rusted 1999): the person chooses and
+    # starts looking while its hand is still moving, so the next reach follows without the whole
+    # look as a still pause. 0: it chooses only once the hand is home.
+    gaze_next_lead: float = 0.6
     # Share of reaches after a look-ahead fixation on a cube used later, and how long before the
     # hand moves, s (about 20 %, seconds early: Mennie, Hayhoe & Sullivan 2007).
     gaze_look_ahead_rate: float = 0.2
@@ -996,6 +1001,12 @@ def _validate_human(scenario: Scenario, errors: list[str]) -> None:
         0.0 <= h.gaze_lead[0] <= h.gaze_lead[1] <= 3.0,
         "human.gaze_lead",
         f"must be [low, high] with 0 <= low <= high <= 3 s, got {h.gaze_lead}",
+    )
+    _require(
+        errors,
+        0.0 <= h.gaze_next_lead <= 3.0,
+        "human.gaze_next_lead",
+        f"must be in [0, 3] s, got {h.gaze_next_lead}",
     )
     for name in ("gaze_look_ahead_time", "gaze_glance_duration"):
         lo, hi = getattr(h, name)

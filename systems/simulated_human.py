@@ -13,7 +13,11 @@ does (its status and tool), and is *not* the estimator's model:
   decision glances at other cubes it may take (by its choice weights), the target fixation
   leading the hand by about 0.5 s, a monitoring glance at the robot's tool when the tool is
   within ``robot_near`` of the cube, or no target fixation at all; the hand starts when the
-  schedule says. While retreating it sometimes looks ahead at a cube it may take later.
+  schedule says. While retreating it sometimes looks ahead at a cube it may take later, and
+  ``next_lead`` s before the retreat ends it chooses its next cube and starts that look (gaze
+  leaves for the next object about 0.6 s before the current action ends: Land, Mennie & Rusted
+  1999), so the hand leaves for it at the retreat's end when the look's lead has passed, else
+  as soon as it has: no whole look as a still pause.
 * **Motion.** Reach, transport and retreat each follow one seeded trial of
   :func:`systems.human_reach.draw_reach` (the human-like family): reach to the cube's centre,
   transport to a point above a free box slot (the slots nearest the person first; the robot
@@ -34,7 +38,7 @@ does (its status and tool), and is *not* the estimator's model:
   reference is) and counts a re-target.
 
 The ground-truth phase (``status``, the agent status of :mod:`systems.packing_task`) is exact:
-gaze fixation happens in the idle phase, a wait at the box in the grasp phase. Every random draw
+what is left of the look after the retreat is the idle phase, a wait at the box the grasp phase. Every random draw
 comes from ``numpy.random.default_rng([seed, stream, k])`` with a counter ``k`` kept in the
 state, so runs are reproducible and two Contexts never share draws. The numerical core is
 :class:`SimulatedHumanCore` (a step function over one float vector).
@@ -79,8 +83,9 @@ MODE_PHASE = (task.IDLE, task.IDLE, task.REACH, task.GRASP, task.TRANSPORT, task
 _CHOICE, _REACH, _LEAD, _AHEAD = 21, 22, 23, 24  # rng streams
 # State layout.
 (_MODE, _MODE_START, _PHASE_START, _CUBE, _GRASP_CMD, _HELD, _FIX_ID, _FIX_X, _FIX_Y, _FIX_Z,
- _DRAWS, _RETARGETS, _ATTEMPTS, _LEAD_TIME, _WAITING, _SLOT_X, _SLOT_Y, _SLOT_Z) = range(18)  # fmt: skip
-_SEG = 18  # start (3), aim (3), endpoint (3), duration, peak, lift, bow, hump, t0
+ _DRAWS, _RETARGETS, _ATTEMPTS, _LEAD_TIME, _WAITING, _SLOT_X, _SLOT_Y, _SLOT_Z, _NEXT,
+ _NEXT_T) = range(20)  # fmt: skip
+_SEG = 20  # start (3), aim (3), endpoint (3), duration, peak, lift, bow, hump, t0
 _SEG_SIZE = 15
 _T0 = _SEG + 14
 _GIVEN_UP = _SEG + _SEG_SIZE  # one flag per cube (then the gaze schedule)
@@ -93,6 +98,7 @@ class HumanBehaviour:
     """The person's task behaviour (SI units); the reach family is ``reach``."""
 
     gaze: gb.GazeBehaviour = dc.field(default_factory=gb.GazeBehaviour)
+    next_lead: float = 0.6  # s before the retreat ends: gaze leaves for the next cube
     robot_near: float = 0.3  # m: the robot's tool this close to the target draws a glance
     grasp_dwell: float = 0.15  # s: the hand closing on the cube
     release_dwell: float = 0.10  # s: the hand opening above the box
@@ -171,6 +177,7 @@ class SimulatedHumanCore:
         x = np.zeros(self.state_size)
         x[_MODE], x[_MODE_START], x[_PHASE_START] = M_IDLE, t, t
         x[_CUBE], x[_GRASP_CMD], x[_HELD] = -1.0, -1.0, -1.0
+        x[_NEXT], x[_NEXT_T] = -1.0, -1.0
         x[_FIX_X : _FIX_Z + 1] = self.home
         x[_SEG : _SEG + 9] = np.tile(self.home, 3)
         x[_SEG + 9 : _SEG + 14] = [1.0, 0.4, 0.0, 0.0, 0.0]
@@ -364,6 +371,11 @@ class SimulatedHumanCore:
         since = t - x[_MODE_START]
         claimed = self.robot_claims(robot_status)
         robot_held = int(round(robot_status[task.STATUS_HELD]))
+        nxt = int(x[_NEXT])
+        if mode == M_RETREAT and nxt >= 0 and nxt in (claimed, robot_held):
+            x[_RETARGETS] += 1  # the robot took the cube it looks at: choose again
+            self._commit_next(x, t, robot_status, cubes, tool)
+            return x
         if mode in (M_FIXATE, M_REACH) and cube >= 0 and cube in (claimed, robot_held):
             x[_RETARGETS] += 1  # the robot took the committed cube: choose again
             ok = self.available(x, robot_status, cubes, tool)
@@ -428,10 +440,33 @@ class SimulatedHumanCore:
             if attached < 0 and since >= b.release_dwell - 1e-9:
                 self._retreat(x, t, cubes)
         elif mode == M_RETREAT:
+            left = x[_SEG + 9] - (t - x[_T0])
+            if b.next_lead > 0 and x[_NEXT_T] < 0 and 0 < left <= b.next_lead + 1e-9:
+                self._commit_next(x, t, robot_status, cubes, tool)
             if self._segment_done(x, t):
-                x[_CUBE] = -1.0
-                self._set_mode(x, M_IDLE, t)
+                if x[_NEXT] >= 0:  # the look began during the retreat: the reach follows it
+                    x[_CUBE] = x[_NEXT]
+                    self._set_mode(x, M_FIXATE, t)
+                    x[_MODE_START] = x[_NEXT_T]
+                else:
+                    x[_CUBE] = -1.0
+                    self._set_mode(x, M_IDLE, t)
+                x[_NEXT], x[_NEXT_T] = -1.0, -1.0
         return x
+
+    def _commit_next(self, x, t: float, robot_status, cubes, tool) -> None:
+        """During a retreat: chooses the next cube and starts its gaze schedule now (the hand
+        leaves once the schedule's lead has passed and the retreat is over); none available:
+        the person chooses again when the hand is home."""
+        ok = self.available(x, robot_status, cubes, tool)
+        new = self.choose(x, ok, cubes)
+        x[_NEXT_T] = t
+        if new is None:
+            x[_NEXT] = -1.0
+            return
+        held = x[_CUBE]  # the cube just put in the box stays the retreat's
+        self._commit(x, t, new, cubes, ok, tool)
+        x[_NEXT], x[_CUBE] = float(new), held
 
 
 class SimulatedHuman(LeafSystem):

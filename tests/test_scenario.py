@@ -187,6 +187,7 @@ BAD_ESTIMATOR = [
     ("estimator.window=0", "estimator.window: must be at least 1"),
     ("estimator.window=91", "estimator.window: must be an integer in [1, 90]"),
     ("estimator.fallback_quantile=-0.1", "estimator.fallback_quantile: must be in [0, 1]"),
+    ("human.gaze_next_lead=-0.1", "human.gaze_next_lead: must be in [0, 3] s"),
     ("estimator.fallback_quantile=1.5", "estimator.fallback_quantile: must be in [0, 1]"),
     ("estimator.object_radius=0", "estimator.object_radius: must be positive"),
     ("estimator.threads=-1", "estimator.threads: must be non-negative"),

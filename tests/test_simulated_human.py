@@ -18,6 +18,8 @@ from systems.simulated_human import (
     M_GRASP,
     M_IDLE,
     M_REACH,
+    M_RELEASE,
+    M_RETREAT,
     M_TRANSPORT,
     HumanBehaviour,
     SimulatedHuman,
@@ -87,6 +89,46 @@ def test_realistic_gaze_glances_at_other_cubes_before_the_target_then_the_hand_f
     # One to three glances of 0.15-0.35 s, then the target 0.4-0.7 s before the onset.
     assert 0.55 <= min(leads) and max(leads) <= 0.7 + 3 * 0.35 + 1e-9
     assert all(any(np.allclose(p, q) for q in CUBES) for p in first_points)
+
+
+def _through_the_retreat(c, cube=0, dt=0.01):
+    """From holding ``cube`` through transport, release and retreat to the next reach: the
+    retreat's end time, the time gaze left for the next cube (None: at the retreat's end), and
+    the next reach's start time."""
+    x, t = _holding(c, cube)
+    cubes = CUBES.copy()
+    retreat_end = left_at = None
+    while True:
+        t += dt
+        mode = c.mode(x)
+        attached = cube if mode in (M_GRASP, M_TRANSPORT) else -1
+        if mode == M_RELEASE:
+            cubes[cube] = [*BOX.center[:2], 0.03]  # the cube lies in the box
+        before = x[7:10].copy()
+        x = c.step(x, t, robot(), cubes, attached, FAR_TOOL)
+        if mode == M_RETREAT and left_at is None and not np.allclose(x[7:10], before):
+            if any(np.allclose(x[7:10], q) for q in CUBES[1:]):
+                left_at = t
+        if mode == M_RETREAT and c.mode(x) != M_RETREAT:
+            retreat_end = t
+        if c.mode(x) == M_REACH:
+            return x, retreat_end, left_at, t
+        assert t < 10.0
+
+
+def test_gaze_leaves_for_the_next_cube_before_the_retreat_ends_and_the_reach_follows_it():
+    glancing = GazeBehaviour(decision_rate=1.0, no_fixation_rate=0.0, look_ahead_rate=0.0)
+    for seed in range(6):
+        c = core(seed, gaze=glancing, next_lead=0.6)
+        x, end, left, start = _through_the_retreat(c)
+        assert left == pytest.approx(end - 0.6, abs=0.011)  # 0.6 s before the retreat ends
+        # the hand leaves once the look's lead (glances and target) has passed since then
+        assert start == pytest.approx(max(end + 0.01, left + x[13]), abs=0.011)
+        assert c.committed_cube(x) in (1, 2)
+    # with no lead the person chooses at home: the whole look is a still pause
+    c = core(0, gaze=glancing, next_lead=0.0)
+    x, end, left, start = _through_the_retreat(c)
+    assert left is None and start == pytest.approx(end + 0.01 + x[13], abs=0.021)
 
 
 def test_choices_are_seeded_and_prefer_near_cubes():
