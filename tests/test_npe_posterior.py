@@ -94,15 +94,21 @@ def test_train_npe_writes_weights_and_a_card_that_load(tmp_path, capsys):
     assert main(["train-npe", "--reaches", "3", "--out", str(out)]) == 2
 
 
+def _shipped(seed_offset: int):
+    """The default scene's evaluation estimator with the shipped NPE, one layout's records and
+    the person's base pose."""
+    scenario = load_scenario(SCENARIOS_DIR / "default.yaml")
+    config = ie.EvaluationConfig(layouts=1, seed_offset=seed_offset, npe=str(NPE_DIR))
+    records = ie.simulate_layout(scenario, 0, config)
+    return ie._Estimator(scenario, config), records, human_base_pose(scenario)
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not (NPE_DIR / npe.CARD_FILE).exists(), reason="no shipped NPE")
 def test_shipped_npe_finds_the_cube_of_a_whole_simulated_reach():
-    scenario = load_scenario(SCENARIOS_DIR / "default.yaml")
-    config = ie.EvaluationConfig(layouts=1, seed_offset=555, npe=str(NPE_DIR))
-    est = ie._Estimator(scenario, config)
-    X = human_base_pose(scenario)
+    est, records, X = _shipped(555)
     hits = 0
-    for record in ie.simulate_layout(scenario, 0, config):
+    for record in records:
         frame = int((record.onset_time + record.duration) * est.rate)
         state = est.track(record, [frame])[frame]
         p = est.npe.state_probabilities(state, record.mocap, frame, est.rate, record.cubes, X)
@@ -114,17 +120,14 @@ def test_shipped_npe_finds_the_cube_of_a_whole_simulated_reach():
 @pytest.mark.slow
 @pytest.mark.skipif(not (NPE_DIR / npe.CARD_FILE).exists(), reason="no shipped NPE")
 def test_a_right_handed_reach_reads_as_the_mirror_image_of_the_left_one():
-    scenario = load_scenario(SCENARIOS_DIR / "default.yaml")
-    config = ie.EvaluationConfig(layouts=1, seed_offset=556, npe=str(NPE_DIR))
-    est = ie._Estimator(scenario, config)
-    X = human_base_pose(scenario)
+    est, records, X = _shipped(556)
     R, p0 = X.rotation().matrix(), X.translation()
     flip = R @ np.diag([1.0, -1.0, 1.0]) @ R.T  # the person's sagittal plane, in the world
 
     def mirrored(points):
         return (np.asarray(points) - p0) @ flip.T + p0
 
-    record = ie.simulate_layout(scenario, 0, config)[3]
+    record = records[3]
     frame = int((record.onset_time + 0.4 * record.duration) * est.rate)
     state = est.track(record, [frame])[frame]
     left = est.npe.state_probabilities(state, record.mocap, frame, est.rate, record.cubes, X)
