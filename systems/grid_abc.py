@@ -76,9 +76,11 @@ DEFAULT_KERNEL = "gaussian"
 DEFAULT_FALLBACK_QUANTILE = 0.0  # of the rows' errors, when none is within the tolerance (0: best)
 DEFAULT_START_MARGIN = 0.02  # m a start may lie outside the card's start region
 DEFAULT_THREADS = 1  # torch threads of the first inference (about 3 ms, immune to a busy core)
-# Samples the first inference computes (1.5 s: every reach the window reads before then); the
-# rest are computed once, by the update that first reads sample 45 (a reach longer than 1.5 s).
-DEFAULT_FIRST_SAMPLES = 45
+# Samples the first inference computes (2/3 s: the onset is found at most 12 frames after it
+# happened, so the window reads no later sample then); the rest are computed once, by the update
+# that first reads sample 20 (about 3 ms in that one update; the first inference about 2.4 ms
+# instead of 3).
+DEFAULT_FIRST_SAMPLES = 20
 
 
 # --------------------------------------------------------------------------- kernels (numba)
