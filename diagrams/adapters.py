@@ -109,13 +109,16 @@ def box_region(scenario: Scenario) -> BoxRegion:
 
 
 def motion_limits(scenario: Scenario) -> MotionLimits:
-    """How the robot moves: the ``robot`` section's speeds and the gripper's dwells."""
+    """How the robot moves: the ``robot`` section's speeds and the gripper's dwells, and the
+    ``safety`` section's braking model."""
     robot = scenario.robot
     return MotionLimits(
         tcp_speed=robot.tcp_speed,
         tcp_acceleration=robot.tcp_acceleration,
         grasp_dwell=robot.grasp_dwell,
         release_dwell=robot.release_dwell,
+        braking_deceleration=robot.tcp_speed / scenario.safety.braking_time,
+        braking_delay=scenario.safety.braking_delay,
     )
 
 
@@ -201,14 +204,17 @@ def segmenter_params(scenario) -> SegmenterParams:
 
 
 def separation_parameters(scenario) -> SeparationParameters:
-    """Speed and separation monitoring from the ``safety`` section; its ``robot_speed`` 0 means
-    the robot's top ``tcp_speed``."""
+    """Speed and separation monitoring from the ``safety`` section and the robot's top speed."""
     safety = scenario.safety
     return SeparationParameters(
         reaction_time=safety.reaction_time,
-        stopping_time=safety.stopping_time,
+        braking_delay=safety.braking_delay,
+        braking_time=safety.braking_time,
+        top_speed=scenario.robot.tcp_speed,
         intrusion=safety.intrusion,
-        uncertainty=safety.uncertainty,
+        tracking_uncertainty=safety.tracking_uncertainty,
+        robot_uncertainty=safety.robot_uncertainty,
         slowdown_band=safety.slowdown_band,
-        robot_speed=safety.robot_speed if safety.robot_speed > 0 else scenario.robot.tcp_speed,
+        stop_category=safety.stop_category,
+        assumed_approach_speed=safety.assumed_approach_speed,
     )

@@ -37,6 +37,7 @@ from models import human_model, ur5e_model
 from systems.attachment import SpatialForceAttachment
 from systems.fluency_metrics import FluencyMetrics, fluency_metrics
 from systems.intent_overlay import add_intent_overlay
+from systems.safety_monitor import SafetyLog
 from systems.task_logger import TaskLog, TaskLogger
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
 
@@ -187,6 +188,15 @@ class RunSummary:
     conflicts: int = 0
     box_conflicts: int = 0
     min_separation: float | None = None
+    # Speed and separation monitoring (systems/safety_monitor.py), None without a monitor:
+    # ticks with the robot moving nearer than S_p (and of those, the ones with no slowing down
+    # under way), the smallest surface separation (m), and the shares of ticks the robot was
+    # slowed and stopped.
+    safety_violations: int | None = None
+    unbraked_violations: int | None = None
+    min_surface_separation: float | None = None
+    slowed_share: float | None = None
+    stopped_share: float | None = None
     sim_time: float = 0.0
     wall_time: float = 0.0
     real_time_factor: float = 0.0
@@ -220,6 +230,11 @@ class RunSummary:
                 conflicts=self.conflicts,
                 box_conflicts=self.box_conflicts,
                 min_separation=self.min_separation,
+                safety_violations=self.safety_violations,
+                unbraked_violations=self.unbraked_violations,
+                min_surface_separation=self.min_surface_separation,
+                slowed_share=self.slowed_share,
+                stopped_share=self.stopped_share,
                 sim_time=self.sim_time,
                 wall_time=self.wall_time,
                 real_time_factor=self.real_time_factor,
@@ -257,6 +272,7 @@ class SimulationResult:
     cube_poses_initial: np.ndarray  # (N, 7) [qw qx qy qz x y z] per cube
     cube_poses_final: np.ndarray
     log: TaskLog | None = None  # the task logger's record
+    safety: SafetyLog | None = None  # the safety monitor's figures
 
     @property
     def real_time_factor(self) -> float:
@@ -293,6 +309,12 @@ class SimulationResult:
             real_time_factor=self.real_time_factor,
             phases={} if log is None else log.phases,
         )
+        if self.safety is not None:
+            summary.safety_violations = self.safety.violations
+            summary.unbraked_violations = self.safety.unbraked
+            summary.min_surface_separation = self.safety.min_separation
+            summary.slowed_share = self.safety.slowed_share
+            summary.stopped_share = self.safety.stopped_share
         if not self.success:
             summary.failure = (
                 f"timeout: {summary.cubes_in_box} of {summary.cubes} cubes rest in the box "
@@ -375,4 +397,14 @@ def simulate(
         cube_poses_initial=initial,
         cube_poses_final=cube_poses(built, context),
         log=logger.read(logger_context),
+        safety=_safety_log(built, context),
     )
+
+
+def _safety_log(built: CollaborationDiagram, context) -> SafetyLog | None:
+    """The safety monitor's figures, where the diagram has one."""
+    try:
+        monitor = built.diagram.GetSubsystemByName("safety_monitor")
+    except RuntimeError:
+        return None
+    return monitor.read(monitor.GetMyContextFromRoot(context))

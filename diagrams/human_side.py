@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.systems.primitives import MatrixGain, Multiplexer
 
 from diagrams import adapters, layout
-from models import human_model, scene_models, ur5e_model
+from models import human_model, scene_models
 from systems import packing_task
 from systems.frame_positions import FramePositions
 from systems.human_arm_generator import HumanArmCore, HumanArmGenerator
@@ -249,23 +249,42 @@ def add_segmenter(builder, scenario, hand_position) -> PhaseSegmenter:
     return system
 
 
-def add_safety(builder, handles, scenario, controller, hand_position):
-    """Speed and separation monitoring on the mocap stream ``hand_position``: its speed scale
-    drives the robot's controller (the same rule in every method with a robot)."""
-
+def add_safety(builder, handles, scenario, controller=None):
+    """Speed and separation monitoring between the person's body (hand, forearm, upper arm,
+    torso, head: every proximity geometry of the person's model) and the robot's links and
+    gripper, from SceneGraph's signed distances; its speed scale drives the robot's
+    ``controller`` (the same rule in every method with a robot; without one, the figures only)."""
     plant = handles.plant
-    frames = [plant.GetFrameByName(name, handles.ur5e) for name in ur5e_model.UR5E_LINKS]
-    frames.append(plant.GetFrameByName("tcp", handles.gripper))
+
+    def geometries(*instances):
+        return [
+            (g, b)
+            for m in instances
+            for b in plant.GetBodyIndices(m)
+            for g in plant.GetCollisionGeometriesForBody(plant.get_body(b))
+        ]
+
+    tcp = plant.GetFrameByName("tcp", handles.gripper)
     monitor = builder.AddNamedSystem(
         "safety_monitor",
         SpeedSeparationMonitor(
-            frames,
+            geometries(handles.human),
+            geometries(handles.ur5e, handles.gripper),
+            (tcp.body().index(), tcp.GetFixedPoseInBodyFrame().translation()),
             adapters.separation_parameters(scenario),
             period=scenario.robot.control_period,
-            measurement_period=1.0 / scenario.estimator.observation_rate_hz,
         ),
     )
-    builder.Connect(hand_position, monitor.GetInputPort("hand_position"))
+    builder.Connect(
+        handles.scene_graph.get_query_output_port(), monitor.GetInputPort("query_object")
+    )
     builder.Connect(plant.get_body_poses_output_port(), monitor.GetInputPort("body_poses"))
-    builder.Connect(monitor.GetOutputPort("speed_scale"), controller.GetInputPort("speed_scale"))
+    builder.Connect(
+        plant.get_body_spatial_velocities_output_port(),
+        monitor.GetInputPort("body_spatial_velocities"),
+    )
+    if controller is not None:
+        builder.Connect(
+            monitor.GetOutputPort("speed_scale"), controller.GetInputPort("speed_scale")
+        )
     return monitor

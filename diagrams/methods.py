@@ -213,7 +213,7 @@ def solo_robot(
     builder.Connect(cube_port, supervisor.GetInputPort("cube_poses"))
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
     perception = human_side.add_perception(builder, handles, scenario, None, cube_port)
-    human_side.add_safety(builder, handles, scenario, controller, perception.hand_position)
+    human_side.add_safety(builder, handles, scenario, controller)
     _hold_posture(builder, plant, handles.human, scenario.human.home_posture)
     release = builder.AddSystem(ConstantVectorSource([-1.0]))
     builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("human"))
@@ -239,6 +239,7 @@ def solo_human(
     )
     perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
     segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
+    human_side.add_safety(builder, handles, scenario)  # the figures only: the robot holds
     statuses = {"robot": robot_status, "human": human.status}
     return MethodWiring(statuses, human=human, perception=perception, segmenter=segmenter)
 
@@ -265,7 +266,7 @@ def collaborate(
     )
     perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
     segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
-    human_side.add_safety(builder, handles, scenario, controller, perception.hand_position)
+    human_side.add_safety(builder, handles, scenario, controller)
     supervisor = builder.AddNamedSystem(
         "anticipation_supervisor",
         AnticipationSupervisor(

@@ -139,27 +139,54 @@ class RobotConfig:
 
 @dc.dataclass
 class SafetyConfig:
-    """Speed and separation monitoring (ISO/TS 15066) with the measured hand speed; the same
-    rule in every method (systems/safety_monitor.py)."""
+    """Speed and separation monitoring (ISO/TS 15066:2016, 5.5.4) between the person's body
+    and the robot's surfaces, the same rule in every method (systems/safety_monitor.py):
+    S_p = S_h + S_r + S_s + C + Z_d + Z_r with the robot's measured TCP speed."""
 
-    # T_r: hand measured (30 Hz mocap) to the robot braking, incl. monitor and control periods, s.
-    # (The defaults keep S_p of a still hand at 0.10 m, the separation every run must keep:
-    # the robot's passes near the person's resting hand come within about 0.15 m on some
-    # layouts, and a larger S_p would stop the robot there for good while the person waits at
-    # home; a hand approaching at 1 m/s adds 0.11 m.) The 30 Hz mocap frame and the 100 Hz
-    # control period make up T_r.
-    reaction_time: float = 0.05
-    # T_s: the robot's stopping time from its speed (its braking distance is v_r T_s / 2), s.
-    stopping_time: float = 0.06
-    # C: how far the hand reaches beyond its tracked point towards the robot (fingers), m; the
-    # tracked point is the palm's centre and the robot is measured to its link axes.
+    # T_r, s: the monitoring chain from a body moving to the robot asked to stop. The UR
+    # safety system's position-based functions detect in 100 ms (UR5/CB3 user manual, 5.1,
+    # worst-case detection times), plus one 30 Hz tracking frame (33 ms) and the 10 ms monitor
+    # and control periods.
+    reaction_time: float = 0.15
+    # The stop the monitor asks for (IEC 60204-1): 2, a protective (safeguard) stop with drive
+    # power kept, as UR's safeguard stop input performs; 1, the drives switched off once
+    # stopped, so the robot resumes only once its full speed is allowed again. Both decelerate
+    # along the path (UR5/CB3 user manual, 5.3.1).
+    stop_category: int = 2
+    # t_b, s: braking starts within 24 ms of a category 1 or 2 stop (UR5/CB3 user manual,
+    # 5.3.1, monitoring of safety inputs).
+    braking_delay: float = 0.024
+    # From the top TCP speed to rest once braking, s (the braking model: a constant deceleration
+    # tcp_speed / braking_time along the path). The UR5/CB3 user manual's category 0 stops at
+    # full speed (joints at 183 deg/s), full extension and payload take 244, 530 and 164 ms for
+    # joints 0, 1 and 2 (Appendix A); its safety system requires a category 1 or 2 stop to
+    # decelerate from the maximum joint speed to rest within 500 ms (5.3.1). At the UR5e's
+    # 850 mm reach the slowest, the shoulder's 530 ms from 183 deg/s (3.19 rad/s), stops the
+    # 1 m/s TCP (1.18 rad/s at the shoulder) in 0.53 * 1.18 / 3.19 = 0.20 s. (The UR5e
+    # hardware manual, ch. 9, gives its stops as graphs by speed, extension and payload.)
+    braking_time: float = 0.2
+    # C, m: intrusion per ISO 13855:2010, 6.2.3: C = 8 (d - 14 mm) for a detection capability d
+    # up to 40 mm, 0 for a device that resolves a finger (d = 14 mm), as the body model's
+    # tracking does; and the separation is measured from the hand's geometry, which reaches to
+    # the fingertips, so no tracked-point-to-fingertip length is left over. (With d = 24 mm it
+    # would be 80 mm.)
     intrusion: float = 0.0
-    # Z: position uncertainty of the mocap and of the robot's links together, m.
-    uncertainty: float = 0.02
-    # Beyond S_p plus this band the robot moves at full speed; the scale falls linearly to 0 at S_p.
+    # Z_d, m: the person tracking's error: the mocap's per-axis noise (perception.mocap_noise,
+    # 1 mm) at 3 sigma over three axes is 5 mm; doubled for the body model's fit.
+    tracking_uncertainty: float = 0.01
+    # Z_r, m: the robot's position error: the monitor reads the robot's joints (encoders; the
+    # UR5e's pose repeatability is 0.03 mm, ISO 9283, UR5e technical specifications) and its
+    # collision geometry; the joint PD tracks its command within a few mm. (A monitor built on
+    # the UR safety system's own position functions would take their 40 mm accuracy, UR5e
+    # hardware manual, 2.1.)
+    robot_uncertainty: float = 0.01
+    # m: the robot's allowed speed is the largest whose S_p fits the separation less this band
+    # (at the top speed; it shrinks with the speed), so it slows down before S_p is reached and
+    # stops only when even a still robot's does not.
     slowdown_band: float = 0.05
-    # v_r in S_p, m/s; 0: the robot's top tcp_speed (the worst case).
-    robot_speed: float = 0.0
+    # v_h in S_h is at least this, m/s: 0, the body part's measured approach speed (ISO/TS 15066
+    # allows the monitored speed); 1.6, ISO 13855's approach speed for a person not monitored.
+    assumed_approach_speed: float = 0.0
 
 
 @dc.dataclass
@@ -743,8 +770,25 @@ def _check_posture(errors: list[str], field: str, q, model: str) -> None:
 
 
 def _validate_safety(safety: SafetyConfig, errors: list[str]) -> None:
-    for f in dc.fields(SafetyConfig):
-        _within(errors, f"safety.{f.name}", getattr(safety, f.name), 0.0, 5.0)
+    for name in ("reaction_time", "braking_delay"):
+        _within(errors, f"safety.{name}", getattr(safety, name), 0.0, 5.0, " s")
+    _require(
+        errors,
+        0.0 < safety.braking_time <= 5.0,
+        "safety.braking_time",
+        f"must be in (0, 5] s, got {safety.braking_time}",
+    )
+    _require(
+        errors,
+        safety.stop_category in (1, 2),
+        "safety.stop_category",
+        f"must be 1 or 2, got {safety.stop_category}",
+    )
+    for name in ("intrusion", "tracking_uncertainty", "robot_uncertainty", "slowdown_band"):
+        _within(errors, f"safety.{name}", getattr(safety, name), 0.0, 1.0, " m")
+    _within(
+        errors, "safety.assumed_approach_speed", safety.assumed_approach_speed, 0.0, 3.0, " m/s"
+    )
 
 
 def _validate_perception(p: PerceptionConfig, errors: list[str]) -> None:

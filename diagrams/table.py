@@ -53,6 +53,11 @@ METRICS = [
     ("conflicts", "same-cube conflicts", ".2f"),
     ("box_conflicts", "box conflicts", ".2f"),
     ("min_separation", "min. hand-robot separation (m)", ".3f"),
+    ("safety_violations", "protective-separation violations (ticks)", ".1f"),
+    ("unbraked_violations", "of which unbraked (ticks)", ".1f"),
+    ("min_surface_separation", "min. surface separation (m)", ".3f"),
+    ("slowed_share", "share of time slowed", ".3f"),
+    ("stopped_share", "share of time stopped", ".3f"),
 ]
 PAIRED = ("intent", "turn_taking")  # the paired test: first minus second, per layout
 PAIRED_KEYS = ("T", "FD")
@@ -165,6 +170,14 @@ def checks(table: dict) -> list[dict]:
     lows = [x for x in lows if math.isfinite(x)]
     low = min(lows, default=math.nan)
     add("hand-robot separation >= 10 cm in every run", [low], low >= 0.10, f"min {low:.3f} m")
+    worst = [v["metrics"]["safety_violations"]["max"] for v in m.values()]
+    worst = max((x for x in worst if math.isfinite(x)), default=math.nan)
+    add(
+        "zero protective-separation violations in every run",
+        [worst],
+        worst == 0,
+        f"at most {worst:.0f} ticks in a run" if math.isfinite(worst) else "no monitor",
+    )
     runs = sum(v["runs"] for v in m.values())
     ok = sum(v["success"] for v in m.values())
     add("every run ends with every cube in the box", [runs], ok == runs, f"{ok} of {runs} runs")
@@ -202,11 +215,16 @@ def format_table(table: dict, wall_time: float | None = None) -> str:
     for label, field in [("runs", "runs"), ("success (every cube in the box)", "success")]:
         cells = [label] + [c for m in methods for c in (str(table["methods"][m][field]), "")]
         lines.append("| " + " | ".join(cells) + " |")
-    cells = ["min. separation over runs (m)"]
-    for m in methods:
-        low = table["methods"][m]["metrics"]["min_separation"]["min"]
-        cells += ["NaN" if not math.isfinite(low) else f"{low:.3f}", ""]
-    lines.append("| " + " | ".join(cells) + " |")
+    for label, key, stat, fmt in [
+        ("min. separation over runs (m)", "min_separation", "min", ".3f"),
+        ("min. surface separation over runs (m)", "min_surface_separation", "min", ".3f"),
+        ("most violations in a run (ticks)", "safety_violations", "max", ".0f"),
+    ]:
+        cells = [label]
+        for m in methods:
+            value = table["methods"][m]["metrics"][key][stat]
+            cells += ["NaN" if not math.isfinite(value) else f"{value:{fmt}}", ""]
+        lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
         "Paper columns: " + "; ".join(f"{m} = {PAPER_NAMES[m]}" for m in PAPER) + ". FD, RI, HI "

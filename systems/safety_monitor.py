@@ -1,41 +1,61 @@
-"""Speed and separation monitoring in the spirit of ISO/TS 15066, with the measured hand speed.
+"""Speed and separation monitoring (ISO/TS 15066:2016, 5.5.4) between the person's body and the
+robot's surfaces.
 
-The protective separation distance (ISO/TS 15066)
+The protective separation distance for a robot moving at TCP speed ``v_r`` and a body part
+approaching at ``v_h`` (ISO/TS 15066 eq. 1 with constant speeds over each interval):
 
-    S_p = v_h (T_r + T_s) + v_r T_r + S_s + C + Z,    S_s = v_r T_s / 2,
+    S_p = S_h + S_r + S_s + C + Z_d + Z_r
+    S_h = v_h (T_r + T_s)          the person during the reaction and the stop
+    S_r = v_r T_r                  the robot during the reaction time
+    S_s = v_r t_b + v_r^2 / (2 a)  the robot's stopping distance (braking model)
+    T_s = t_b + v_r / a            its stopping time
 
-where ``v_h`` is the hand's approach speed towards the robot: the component of its measured
-velocity along the direction from the hand to the nearest point of the robot (0 when it moves
-away); ``v_r`` the robot's TCP speed (a configured value, its top speed by default: no feedback
-from the robot's own slowing down); ``S_s`` its braking distance at a constant deceleration over
-``T_s``; ``C`` intrusion (the fingers beyond the tracked hand point) and ``Z`` the position
-uncertainty. The separation is the distance from the hand point to the robot's link-axis
-polyline (the link origins from the shoulder out, then the tcp, as the task logger's). The
-speed scale is 1 at a separation of at least ``S_p + slowdown_band``, 0 at ``S_p`` or less, and
-linear between; it drives the controller's ``speed_scale`` input. The same rule serves every
-method.
+The braking model is the robot's: braking starts ``braking_delay`` (t_b) after the stop is asked
+and then decelerates at ``a = top_speed / braking_time`` along the path (a category 1 or 2 stop
+keeps the path). ``C`` is the intrusion distance, ``Z_d`` the person tracking's error, ``Z_r``
+the robot's position error. The scenario's ``safety`` section gives the values and their
+sources; :func:`protective_distance` is the formula.
 
-The hand is the mocap measurement (30 Hz, zero-order hold, NaN during a dropout). The monitor
-keeps the last ``speed_frames`` distinct measurements with the time it first saw each; the hand
-velocity is their end-to-end difference quotient (4 frames: 0.1 s, over which the 30 Hz / 100 Hz
-sampling phase repeats, so the sampling jitter cancels). A value that did not change for 1.5
-measurement periods counts as a new frame (a still hand without noise). During a dropout the
-last valid position and velocity are held. Before the first measurement nobody is there: the
-scale is 1, the separation infinite and ``S_p`` its value for a still hand.
+Separation is between surfaces: every tick the monitor asks SceneGraph (``query_object``) for
+the signed distance and witness points of each chosen (person geometry, robot geometry) pair:
+the person's hand, forearm, upper arm, torso and head against the robot's links and gripper.
+Each person geometry gets its own ``v_h``: the velocity of its witness point (from its body's
+spatial velocity) along the direction to the nearest robot point, 0 when it moves away, and at
+least ``assumed_approach_speed`` (ISO 13855's 1.6 m/s where the speed is not measured; 0 by
+default: the measured speed). The
+robot's ``v_r`` is the TCP's measured speed (the gripper body's spatial velocity at the tcp).
+
+The speed scale output is ``allowed / top_speed`` where the allowed speed is the largest TCP
+speed whose S_p, for every person geometry, fits in its separation less a slow-down band
+(``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`): a slow
+robot needs less separation, so the robot slows down as the person comes near and stops
+(scale 0) only when even a still robot's S_p does not fit. With
+``stop_category`` 1 the drives are switched off after such a stop and the robot resumes only
+once the full speed is allowed again; with 2 it resumes as soon as some speed is.
+
+The monitor also keeps the run's safety figures in its state (:meth:`read`): protective
+separation violations (ticks where the robot moves, TCP faster than ``MOVING_SPEED``, and some
+person geometry is nearer than its S_p at the robot's measured speed), and of those the unbraked
+ones (the previous tick had allowed the robot's speed: no slowing down was under way; the others
+are a body part speeding up towards the robot faster than the robot can brake, so its S_p grows
+past the separation while the robot decelerates), the minimum surface separation, and the
+shares of ticks slowed (0 < scale < 1) and stopped (scale 0).
 
 Outputs are read from the state the last periodic update wrote (one period of delay, part of the
-reaction time). The numerical core is :func:`protective_distance`, :func:`speed_scale`,
-:func:`approach_speed` and :func:`hand_velocity`; the LeafSystem only wraps them.
+reaction time). The numerical core is :func:`protective_distance`, :func:`allowed_speed`,
+:func:`stopping_distance`, :func:`stopping_time` and :func:`approach_speed`; the LeafSystem
+only wraps them.
 
 .. pydrake_system::
     name: SpeedSeparationMonitor
     input_ports:
-    - hand_position             (3: the mocap measurement, NaN during a dropout)
-    - body_poses                (the plant's body poses, for the robot's frames)
+    - query_object              (SceneGraph's QueryObject, for the signed distances)
+    - body_poses                (the plant's body poses)
+    - body_spatial_velocities   (the plant's body spatial velocities)
     output_ports:
     - speed_scale               (1: in [0, 1], for the controller)
-    - separation                (1: hand to the robot's link polyline, m; inf before any hand)
-    - protective_distance       (1: S_p, m)
+    - separation                (1: the smallest surface separation, m)
+    - protective_distance       (1: S_p of the geometry nearest to violating, m)
 """
 
 from __future__ import annotations
@@ -46,122 +66,165 @@ from collections.abc import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.geometry import QueryObject
 from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from systems.frame_positions import frame_origin, origin_in_world
-from systems.rates import OBSERVATION_PERIOD
-from systems.task_logger import nearest_point_on_polyline
+#: A TCP speed above this (m/s) counts as the robot moving.
+MOVING_SPEED = 1e-3
 
 
 @dc.dataclass(frozen=True)
 class SeparationParameters:
-    """The protective distance's terms, SI units (filled from a scenario's ``safety`` section by
-    ``diagrams/adapters.py``; these defaults are the scenario's)."""
+    """The protective distance's terms and the braking model, SI units (filled from a scenario's
+    ``safety`` section by ``diagrams/adapters.py``; these defaults are the scenario's)."""
 
-    reaction_time: float = 0.05  # T_r, s
-    stopping_time: float = 0.06  # T_s, s
+    reaction_time: float = 0.15  # T_r, s
+    braking_delay: float = 0.024  # t_b, s
+    braking_time: float = 0.2  # from top_speed to rest once braking, s
+    top_speed: float = 1.0  # the robot's top TCP speed, m/s
     intrusion: float = 0.0  # C, m
-    uncertainty: float = 0.02  # Z, m
+    tracking_uncertainty: float = 0.01  # Z_d, m
+    robot_uncertainty: float = 0.01  # Z_r, m
     slowdown_band: float = 0.05  # m
-    robot_speed: float = 1.0  # v_r, m/s (the robot's default top TCP speed)
+    stop_category: int = 2  # 1 or 2 (IEC 60204-1)
+    assumed_approach_speed: float = 0.0  # v_h is at least this, m/s (0: the measured speed)
 
     def __post_init__(self):
         for field in dc.fields(self):
             value = getattr(self, field.name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"SeparationParameters.{field.name} must be >= 0, got {value}")
+        if self.braking_time <= 0 or self.top_speed <= 0:
+            raise ValueError("SeparationParameters: braking_time and top_speed must be > 0")
+        if self.stop_category not in (1, 2):
+            raise ValueError(
+                f"SeparationParameters.stop_category must be 1 or 2, got {self.stop_category}"
+            )
+
+    @property
+    def deceleration(self) -> float:
+        """The braking deceleration a, m/s^2."""
+        return self.top_speed / self.braking_time
+
+    @property
+    def margins(self) -> float:
+        """C + Z_d + Z_r, m."""
+        return self.intrusion + self.tracking_uncertainty + self.robot_uncertainty
 
 
-def protective_distance(hand_speed: float, p: SeparationParameters) -> float:
-    """S_p for a hand approaching at ``hand_speed`` (m/s, >= 0), m."""
-    v_h, v_r = max(float(hand_speed), 0.0), p.robot_speed
-    stopping = v_r * p.stopping_time / 2.0
+def stopping_time(robot_speed: float, p: SeparationParameters) -> float:
+    """T_s from ``robot_speed`` (m/s), s."""
+    return p.braking_delay + max(robot_speed, 0.0) / p.deceleration
+
+
+def stopping_distance(robot_speed: float, p: SeparationParameters) -> float:
+    """S_s from ``robot_speed`` (m/s), m."""
+    v = max(robot_speed, 0.0)
+    return v * p.braking_delay + v * v / (2.0 * p.deceleration)
+
+
+def protective_distance(hand_speed: float, robot_speed: float, p: SeparationParameters) -> float:
+    """S_p for a body part approaching at ``hand_speed`` and the robot at ``robot_speed``, m."""
+    v_h, v_r = max(float(hand_speed), 0.0), max(float(robot_speed), 0.0)
     return (
-        v_h * (p.reaction_time + p.stopping_time)
+        v_h * (p.reaction_time + stopping_time(v_r, p))
         + v_r * p.reaction_time
-        + stopping
-        + p.intrusion
-        + p.uncertainty
+        + stopping_distance(v_r, p)
+        + p.margins
     )
 
 
-def speed_scale(separation: float, protective: float, band: float) -> float:
-    """1 at ``protective + band`` or farther, 0 at ``protective`` or nearer, linear between."""
-    if separation <= protective:
+def allowed_speed(separation: float, hand_speed: float, p: SeparationParameters) -> float:
+    """The largest robot speed v in [0, top_speed] with S_p(v) + band v / top_speed at most
+    ``separation`` (0 when not even a still robot's S_p fits), m/s: the slow-down band is the
+    full ``slowdown_band`` at the top speed and shrinks with the speed, so a robot slowing down
+    near a still person creeps up to S_p itself rather than stopping a band short of it.
+
+    S_p + band v / top is A + B v + v^2 / (2 a) in v; this solves it."""
+    v_h = max(float(hand_speed), 0.0)
+    room = separation - v_h * (p.reaction_time + p.braking_delay) - p.margins
+    if room <= 0.0:
         return 0.0
-    if band <= 0.0:
-        return 1.0
-    return min((separation - protective) / band, 1.0)
+    a = p.deceleration
+    b = v_h / a + p.reaction_time + p.braking_delay + p.slowdown_band / p.top_speed
+    v = a * (math.sqrt(b * b + 2.0 * room / a) - b)
+    return min(v, p.top_speed)
 
 
-def approach_speed(hand: np.ndarray, velocity: np.ndarray, chain) -> tuple:
-    """(separation, approach speed): the hand's distance to the polyline ``chain`` (M, 3) and its
-    velocity's component towards the nearest point of it (>= 0; the full speed when touching)."""
-    d = nearest_point_on_polyline(hand, chain) - hand
-    separation = math.sqrt(d.dot(d))  # np.linalg.norm's arithmetic, without its overhead
-    if separation < 1e-9:
-        return separation, float(np.linalg.norm(velocity))
-    return separation, max(float(np.dot(velocity, d)) / separation, 0.0)
+def approach_speed(velocity: np.ndarray, direction: np.ndarray) -> float:
+    """The component of ``velocity`` along the unit ``direction`` towards the robot, >= 0."""
+    return max(float(np.dot(velocity, direction)), 0.0)
 
 
-def hand_velocity(times: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """End-to-end difference quotient of the samples (oldest first); zero for fewer than two."""
-    if len(times) < 2 or times[-1] - times[0] <= 1e-9:
-        return np.zeros(3)
-    return (positions[-1] - positions[0]) / (times[-1] - times[0])
+def _point_velocity(poses, velocities, body: int, p_W: np.ndarray) -> np.ndarray:
+    """World velocity of the point ``p_W`` fixed on body ``body``."""
+    V = velocities[body]
+    r = p_W - poses[body].translation()
+    return V.translational() + np.cross(V.rotational(), r)
 
 
-# State layout: the sample buffer (K rows of [t, x, y, z], newest last), the number of samples,
-# the held hand position and velocity, the outputs.
-_COUNT, _HAND, _VEL, _SCALE, _SEPARATION, _PROTECTIVE = 0, slice(1, 4), slice(4, 7), 7, 8, 9
-_HEADER = 10
+@dc.dataclass
+class SafetyLog:
+    """The run's safety figures, read from a Context by :meth:`SpeedSeparationMonitor.read`."""
+
+    violations: int  # ticks with the robot moving nearer than S_p
+    unbraked: int  # of those, ticks where the monitor had allowed the robot's speed
+    min_separation: float | None  # smallest surface separation, m (None: no tick)
+    slowed_share: float  # share of ticks with 0 < scale < 1
+    stopped_share: float  # share of ticks with scale 0
+    ticks: int
+
+
+# State layout.
+(_SCALE, _SEPARATION, _PROTECTIVE, _LATCHED, _TICKS, _VIOLATIONS, _MIN_SEPARATION, _SLOWED,
+ _STOPPED, _UNBRAKED) = range(10)  # fmt: skip
+_SIZE = 10
 
 
 class SpeedSeparationMonitor(LeafSystem):
-    """The speed scale from the measured hand and the robot's links (module docstring).
+    """The speed scale from the person's and the robot's surfaces (module docstring).
 
     Args:
-        robot_frames: frames whose origins, in order, trace the robot's links out to the tcp
-            (at least two).
+        person: (geometry id, body index) of each monitored person geometry.
+        robot: (geometry id, body index) of each robot geometry.
+        tcp: (body index, the tcp's position in that body) for the robot's speed.
         params: :class:`SeparationParameters`.
         period: update period, s (the controller's).
-        measurement_period: the mocap's frame period, s.
-        speed_frames: how many distinct measurements the hand velocity spans (>= 2).
     """
 
     def __init__(
         self,
-        robot_frames: Sequence,
+        person: Sequence,
+        robot: Sequence,
+        tcp: tuple,
         params: SeparationParameters = SeparationParameters(),  # noqa: B008 (frozen dataclass)
         period: float = 0.01,
-        measurement_period: float = OBSERVATION_PERIOD,
-        speed_frames: int = 4,
     ):
         super().__init__()
-        if len(robot_frames) < 2:
-            raise ValueError(
-                f"SpeedSeparationMonitor: needs at least 2 robot frames, got {len(robot_frames)}"
-            )
-        if speed_frames < 2:
-            raise ValueError(
-                f"SpeedSeparationMonitor: speed_frames must be >= 2, got {speed_frames}"
-            )
-        if not (period > 0 and measurement_period > 0):
-            raise ValueError("SpeedSeparationMonitor: periods must be positive")
+        if not person or not robot:
+            raise ValueError("SpeedSeparationMonitor: needs person and robot geometries")
+        if not period > 0:
+            raise ValueError("SpeedSeparationMonitor: the period must be positive")
         self._params = params
-        self._robot = [frame_origin(f) for f in robot_frames]
-        self._k = speed_frames
-        self._stale = 1.5 * measurement_period
-        self._hand = self.DeclareVectorInputPort("hand_position", 3)
+        self._person = [(g, int(b)) for g, b in person]
+        self._robot = [(g, int(b)) for g, b in robot]
+        self._tcp_body, self._p_BT = int(tcp[0]), np.asarray(tcp[1], dtype=float)
+        self._query = self.DeclareAbstractInputPort(
+            "query_object", AbstractValue.Make(QueryObject())
+        )
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
         )
-        initial = np.zeros(_HEADER + 4 * speed_frames)
-        initial[_HAND] = np.nan
+        self._velocities = self.DeclareAbstractInputPort(
+            "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
+        )
+        initial = np.zeros(_SIZE)
         initial[_SCALE] = 1.0
         initial[_SEPARATION] = np.inf
-        initial[_PROTECTIVE] = protective_distance(0.0, params)
+        initial[_PROTECTIVE] = protective_distance(0.0, 0.0, params)
+        initial[_MIN_SEPARATION] = np.inf
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         xd = {self.discrete_state_ticket(self._state)}
@@ -184,34 +247,82 @@ class SpeedSeparationMonitor(LeafSystem):
     def _x(self, context) -> np.ndarray:
         return context.get_discrete_state(self._state).value()
 
-    def hand_estimate(self, context) -> tuple[np.ndarray, np.ndarray]:
-        """The held hand position (NaN before any measurement) and velocity."""
+    def read(self, context) -> SafetyLog:
         x = self._x(context)
-        return x[_HAND].copy(), x[_VEL].copy()
+        ticks = int(x[_TICKS])
+        return SafetyLog(
+            violations=int(x[_VIOLATIONS]),
+            unbraked=int(x[_UNBRAKED]),
+            min_separation=float(x[_MIN_SEPARATION]) if ticks else None,
+            slowed_share=float(x[_SLOWED]) / ticks if ticks else 0.0,
+            stopped_share=float(x[_STOPPED]) / ticks if ticks else 0.0,
+            ticks=ticks,
+        )
+
+    def robot_speed(self, poses, velocities) -> float:
+        """The TCP's speed, m/s."""
+        X = poses[self._tcp_body]
+        p = X.multiply(self._p_BT)
+        v = _point_velocity(poses, velocities, self._tcp_body, p)
+        return math.sqrt(v.dot(v))
+
+    def nearest(self, query) -> list[tuple]:
+        """Per person geometry: (separation, witness on the person, unit direction to the
+        robot), from SceneGraph's signed distances to every robot geometry."""
+        out = []
+        for g_person, _ in self._person:
+            best = None
+            for g_robot, _ in self._robot:
+                pair = query.ComputeSignedDistancePairClosestPoints(g_person, g_robot)
+                if best is None or pair.distance < best.distance:
+                    best = pair
+            # nhat_BA_W points out of B towards A; the person's geometry is A or B.
+            if best.id_A == g_person:
+                p_P = query.GetPoseInWorld(best.id_A).multiply(best.p_ACa)
+                n = -np.asarray(best.nhat_BA_W)
+            else:
+                p_P = query.GetPoseInWorld(best.id_B).multiply(best.p_BCb)
+                n = np.asarray(best.nhat_BA_W)
+            out.append((best.distance, p_P, n))
+        return out
 
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
-        t = context.get_time()
-        measured = self._hand.Eval(context).tolist()
-        k = self._k
-        count = int(x[_COUNT])
-        if all(map(math.isfinite, measured)):
-            last = x[_HEADER + 4 * (k - 1) : _HEADER + 4 * k].tolist()  # the newest sample
-            new = not count or measured != last[1:] or t - last[0] >= self._stale - 1e-9
-            if new:
-                buffer = x[_HEADER:].reshape(k, 4)
-                buffer[:-1] = buffer[1:].copy()
-                buffer[-1] = [t, *measured]
-                count = min(count + 1, k)
-                x[_COUNT] = count
-                recent = buffer[k - count :]
-                x[_HAND] = measured
-                x[_VEL] = hand_velocity(recent[:, 0], recent[:, 1:])
-        if count:
-            poses = self._poses.Eval(context)
-            chain = [origin_in_world(poses, origin) for origin in self._robot]
-            separation, v_h = approach_speed(x[_HAND], x[_VEL], chain)
-            x[_SEPARATION] = separation
-            x[_PROTECTIVE] = protective_distance(v_h, self._params)
-            x[_SCALE] = speed_scale(separation, x[_PROTECTIVE], self._params.slowdown_band)
+        p = self._params
+        poses = self._poses.Eval(context)
+        velocities = self._velocities.Eval(context)
+        v_r = self.robot_speed(poses, velocities)
+        allowed = p.top_speed
+        separation, protective, worst = math.inf, x[_PROTECTIVE], math.inf
+        violation = False
+        for (d, p_A, n), (_, body) in zip(
+            self.nearest(self._query.Eval(context)), self._person, strict=True
+        ):
+            v_h = approach_speed(_point_velocity(poses, velocities, body, p_A), n)
+            v_h = max(v_h, p.assumed_approach_speed)
+            allowed = min(allowed, allowed_speed(d, v_h, p))
+            s_p = protective_distance(v_h, v_r, p)
+            separation = min(separation, d)
+            if d - s_p < worst:
+                worst, protective = d - s_p, s_p
+            violation |= d < s_p
+        scale = allowed / p.top_speed
+        if p.stop_category == 1:  # drives off after a stop: resume only at full clearance
+            if scale <= 0.0:
+                x[_LATCHED] = 1.0
+            elif scale >= 1.0:
+                x[_LATCHED] = 0.0
+            if x[_LATCHED] > 0.5:
+                scale = 0.0
+        violation = violation and v_r > MOVING_SPEED
+        # Unbraked: the speed the last tick allowed (what the robot was told) was not below the
+        # robot's, so no slowing down was under way.
+        unbraked = violation and x[_SCALE] * p.top_speed >= v_r - MOVING_SPEED
+        x[_SCALE], x[_SEPARATION], x[_PROTECTIVE] = scale, separation, protective
+        x[_TICKS] += 1
+        x[_VIOLATIONS] += violation
+        x[_UNBRAKED] += unbraked
+        x[_MIN_SEPARATION] = min(x[_MIN_SEPARATION], separation)
+        x[_SLOWED] += 0.0 < scale < 1.0
+        x[_STOPPED] += scale <= 0.0
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)

@@ -27,14 +27,13 @@ slot nearest its base first (a slot is free when no cube lies in it, see
 :func:`~systems.packing_task.free_slot`).
 
 Along a segment the progress follows an online trapezoidal profile: it accelerates at
-``tcp_acceleration`` up to ``tcp_speed`` and brakes so it stops exactly at the end. The profile
-runs on a segment clock held in the state, which advances by ``scale * dt`` each period, where
-``scale`` is the ``speed_scale`` input (the safety rule of :mod:`systems.safety_monitor`): at 0.5
-the TCP runs the same profile at half the speed (the segment takes twice as long), at 0 it holds
-its tool where it is (at once: a drop of the scale is applied immediately), and when the scale
-rises again the same segment continues from where it stopped. The applied scale rises no faster
-than ``tcp_acceleration / tcp_speed`` per second, so resuming from a stop re-accelerates the TCP
-at no more than ``tcp_acceleration``. The top speed is also lowered, every
+``tcp_acceleration`` up to ``tcp_speed`` and brakes so it stops exactly at the end. The
+``speed_scale`` input (the safety rule of :mod:`systems.safety_monitor`) caps the path speed at
+``scale * tcp_speed``. When the cap falls below the current speed the robot stops or slows the
+way its braking model says: it keeps its speed for ``braking_delay`` s, then decelerates at
+``braking_deceleration`` along its path (a category 1 or 2 stop keeps the path, IEC 60204-1)
+down to the cap, so a stop from speed v covers ``v t_b + v^2 / (2 a)``. When the cap rises the
+same segment continues, re-accelerating at ``tcp_acceleration``. The top speed is also lowered, every
 period, to what the joints can follow within ``joint_speed_margin`` of their speed limits (from
 the arm's Jacobian along the segment), so near the base, where the pan joint limits the TCP,
 the profile slows down smoothly instead of the IK clipping the motion. A yaw turn of 1 rad counts as
@@ -158,9 +157,10 @@ _P1 = slice(15, 18)  # segment end
     _LAST_ACTION,  # the last accepted command
     _LAST_CUBE,
     _ARRIVE_T,  # when the progress reached the segment's end, -1 before
-    _SCALE,  # the speed scale applied in the last update
-) = range(18, 34)
-STATE_SIZE = 34
+    _SCALE,  # the speed scale of the last update
+    _BRAKE_T,  # when the cap fell below the path speed (the stop's start), -1 none
+) = range(18, 35)
+STATE_SIZE = 35
 
 
 @dc.dataclass(frozen=True)
@@ -182,6 +182,8 @@ class MotionLimits:
     arrive_yaw_tolerance: float = 0.02  # and its yaw this close, rad
     settle_timeout: float = 0.5  # leave a segment's end anyway after this long, s
     joint_speed_margin: float = 0.8  # plan within this share of the joint speed limits
+    braking_deceleration: float = 5.0  # a protective stop's deceleration along the path, m/s^2
+    braking_delay: float = 0.024  # from the stop asked to braking, s
 
 
 def wrap_angle(a: float) -> float:
@@ -269,18 +271,29 @@ class ArmKinematics:
 
 
 def trapezoid_step(
-    s: float, sdot: float, length: float, vmax: float, amax: float, dt: float
+    s: float,
+    sdot: float,
+    length: float,
+    vmax: float,
+    amax: float,
+    dt: float,
+    cap: float = math.inf,
+    brake: float = math.inf,
 ) -> tuple[float, float]:
     """One step of an online trapezoidal profile along a path of ``length``.
 
     Accelerates towards ``vmax`` at ``amax`` and brakes at ``amax`` so that it stops at the end
     (the braking speed is the exact one for steps of ``dt``); after a drop of ``vmax`` the speed
-    falls at ``amax``. Returns the new progress and the speed over this step (0 once stopped).
+    falls at ``amax``. Above the safety ``cap`` the speed falls towards it at ``brake`` (0: it
+    keeps its speed, the braking delay). Returns the new progress and the speed over this step
+    (0 once stopped).
     """
     remaining = max(length - s, 0.0)
-    brake = amax * dt * (math.sqrt(0.25 + 2.0 * remaining / (amax * dt * dt)) - 0.5)
-    target = min(max(vmax, 0.0), brake)
+    end_brake = amax * dt * (math.sqrt(0.25 + 2.0 * remaining / (amax * dt * dt)) - 0.5)
+    target = min(max(vmax, 0.0), end_brake)
     sdot_new = max(min(max(target, sdot - amax * dt), sdot + amax * dt), 0.0)
+    if sdot_new > cap:
+        sdot_new = min(sdot_new, max(cap, sdot - brake * dt, 0.0))
     s_new = s + sdot_new * dt
     if s_new >= length - 1e-9:
         return length, min(sdot_new, remaining / dt)  # the speed of this last, short step
@@ -353,6 +366,7 @@ class PickPlaceController:
         x[_CUBE] = x[_SLOT] = x[_GRASP] = x[_LAST_CUBE] = x[_ARRIVE_T] = -1
         x[_LAST_ACTION] = task.NONE
         x[_SCALE] = 1.0
+        x[_BRAKE_T] = -1.0
         return x
 
     def desired_state(self, x: np.ndarray, t: float) -> np.ndarray:
@@ -395,12 +409,16 @@ class PickPlaceController:
         now = (X_now.translation().copy(), tool_yaw(X_now.rotation()))
         self._handle_command(x, t, command, poses, now, attached)
         self._advance_mode(x, t, poses, now, attached)
-        # A drop of the scale applies at once, a rise at most at a / v per second.
         scale = min(max(float(scale), 0.0), 1.0)
-        rise = self.limits.tcp_acceleration / self.limits.tcp_speed * self.dt
-        scale = min(scale, x[_SCALE] + rise)
         x[_SCALE] = scale
-        x[_V] = self._motion(x, now, scale)
+        cap = scale * self.limits.tcp_speed
+        if int(x[_MODE]) in _SEGMENT_MODES and cap < x[_SDOT] - 1e-12:
+            if x[_BRAKE_T] < 0:
+                x[_BRAKE_T] = t
+        else:
+            x[_BRAKE_T] = -1.0
+        braking = x[_BRAKE_T] >= 0 and t - x[_BRAKE_T] >= self.limits.braking_delay - 1e-9
+        x[_V] = self._motion(x, now, cap, self.limits.braking_deceleration if braking else 0.0)
         return x
 
     def _set_mode(self, x, t, mode, now=None, p_end=None, yaw_end=None):
@@ -539,27 +557,26 @@ class PickPlaceController:
         ratio = float(np.max(rates / self.kin.velocity_limit))
         return self.limits.joint_speed_margin / ratio if ratio > 1e-12 else math.inf
 
-    def _motion(self, x, now, scale) -> np.ndarray:
-        """Advances the path progress and returns the joint velocities for this period."""
+    def _motion(self, x, now, cap, brake) -> np.ndarray:
+        """Advances the path progress under the speed ``cap`` (braking at ``brake`` above it)
+        and returns the joint velocities for this period."""
         lim = self.limits
         if int(x[_MODE]) in _SEGMENT_MODES:
             length = self._effective_length(x)
-            clock = scale * self.dt  # the segment clock's advance this period
-            if clock > 1e-12:
-                vmax = _PLAN_SHARE * lim.tcp_speed
-                if x[_S] < length:  # at the end the profile only stops: no speed limit needed
-                    vmax = min(vmax, self._feasible_speed(x, length))
-                x[_S], x[_SDOT] = trapezoid_step(
-                    x[_S], x[_SDOT], length, vmax, lim.tcp_acceleration, clock
-                )
+            vmax = _PLAN_SHARE * lim.tcp_speed
+            if x[_S] < length:  # at the end the profile only stops: no speed limit needed
+                vmax = min(vmax, self._feasible_speed(x, length))
+            x[_S], x[_SDOT] = trapezoid_step(
+                x[_S], x[_SDOT], length, vmax, lim.tcp_acceleration, self.dt, cap, brake
+            )
             fraction = x[_S] / length if length > 1e-12 else 1.0
         else:
             x[_S] = x[_SDOT] = 0.0
             fraction = 1.0
         p_des = x[_P0] + (x[_P1] - x[_P0]) * fraction
         yaw_des = x[_YAW0] + (x[_YAW1] - x[_YAW0]) * fraction
-        # Catch up no faster than the path itself may move.
-        reach = lim.tcp_speed * scale * self.dt
+        # Catch up no faster than the path itself may move (its speed, or the cap).
+        reach = min(max(x[_SDOT], cap), lim.tcp_speed) * self.dt
         step = p_des - now[0]
         n = np.linalg.norm(step)
         if n > reach:

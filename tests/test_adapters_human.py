@@ -51,9 +51,6 @@ def test_systems_default_rates_and_periods_are_the_scenarios():
     assert s.estimator.observation_rate_hz == rates.OBSERVATION_RATE
     for cls in (GazeTracker, ObjectDetector, TorsoTracker):
         assert _default(cls, "rate") == s.estimator.observation_rate_hz
-    assert _default(SpeedSeparationMonitor, "measurement_period") == pytest.approx(
-        1.0 / s.estimator.observation_rate_hz
-    )
     assert _default(SpeedSeparationMonitor, "period") == s.robot.control_period
     assert _default(SimulatedHuman, "period") == s.robot.control_period
 
@@ -89,6 +86,12 @@ def test_scenario_settings_reach_the_systems():
     assert adapters.torso_noise(s)[1] == pytest.approx(math.radians(2.0))
     separation = adapters.separation_parameters(s)
     assert separation.reaction_time == 0.2
-    assert separation.robot_speed == 0.8  # robot_speed 0: the robot's top TCP speed
-    s.safety.robot_speed = 0.3
-    assert adapters.separation_parameters(s).robot_speed == 0.3
+    assert separation.top_speed == 0.8  # the robot's top TCP speed
+    s.safety.braking_time = 0.4
+    s.safety.stop_category = 1
+    assert adapters.separation_parameters(s).deceleration == pytest.approx(2.0)
+    assert adapters.separation_parameters(s).stop_category == 1
+    # The controller brakes with the monitor's model.
+    limits = adapters.motion_limits(s)
+    assert limits.braking_deceleration == pytest.approx(2.0)
+    assert limits.braking_delay == s.safety.braking_delay

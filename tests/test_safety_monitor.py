@@ -1,149 +1,185 @@
-"""Speed and separation monitoring: S_p and the speed scale at given distances and speeds, the
-approach speed, and the LeafSystem on a fixed-input Context fed 30 Hz measurements (velocity,
-dropouts, a still hand, no hand yet)."""
+"""Speed and separation monitoring: S_p against hand-computed cases (still hand, approaching
+hand, robot at speed), the allowed speed that inverts it, the braking model, and the LeafSystem
+on two spheres in a SceneGraph (surface distances, per-geometry approach speed, violations, the
+category 1 latch, the run's figures)."""
 
 import dataclasses as dc
-import math
 
 import numpy as np
 import pytest
-from pydrake.common.value import AbstractValue
+from pydrake.geometry import Sphere
 from pydrake.math import RigidTransform
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia
-from pydrake.systems.analysis import Simulator
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.framework import DiagramBuilder
 
-from systems.rates import OBSERVATION_PERIOD
 from systems.safety_monitor import (
     SeparationParameters,
     SpeedSeparationMonitor,
+    allowed_speed,
     approach_speed,
     protective_distance,
-    speed_scale,
+    stopping_distance,
+    stopping_time,
 )
 
+# T_r 0.1 s, braking after 0.02 s at 1 m/s / 0.25 s = 4 m/s^2, C + Z_d + Z_r = 0.08 m.
 P = SeparationParameters(
-    reaction_time=0.1, stopping_time=0.15, intrusion=0.05, uncertainty=0.03, slowdown_band=0.10
+    reaction_time=0.1,
+    braking_delay=0.02,
+    braking_time=0.25,
+    top_speed=1.0,
+    intrusion=0.05,
+    tracking_uncertainty=0.01,
+    robot_uncertainty=0.02,
+    slowdown_band=0.1,
 )
-STILL = 1.0 * 0.1 + 1.0 * 0.15 / 2 + 0.05 + 0.03  # v_r T_r + S_s + C + Z = 0.255 m
-FRAME = OBSERVATION_PERIOD
 
 
-def test_protective_distance_adds_the_hand_travel_during_reaction_and_stopping():
-    assert protective_distance(0.0, P) == pytest.approx(STILL)
-    assert protective_distance(1.0, P) == pytest.approx(STILL + 0.25)  # 1 m/s over 0.25 s
-    assert protective_distance(-2.0, P) == pytest.approx(STILL)  # moving away counts as 0
-    slow = dc.replace(P, robot_speed=0.5)
-    assert protective_distance(0.0, slow) == pytest.approx(0.05 + 0.0375 + 0.08)
+def test_protective_distance_against_hand_computed_cases():
+    # Still hand, still robot: only C + Z_d + Z_r.
+    assert protective_distance(0.0, 0.0, P) == pytest.approx(0.08)
+    # Still hand, robot at 1 m/s: S_r = 0.1, S_s = 1 * 0.02 + 1 / (2 * 4) = 0.145.
+    assert protective_distance(0.0, 1.0, P) == pytest.approx(0.1 + 0.145 + 0.08)
+    # Hand approaching at 1 m/s, still robot: S_h = 1 * (0.1 + 0.02).
+    assert protective_distance(1.0, 0.0, P) == pytest.approx(0.12 + 0.08)
+    # Hand at 0.5 m/s, robot at 0.8 m/s: T_s = 0.02 + 0.2 = 0.22, S_h = 0.5 * 0.32 = 0.16,
+    # S_r = 0.08, S_s = 0.016 + 0.08 = 0.096.
+    assert protective_distance(0.5, 0.8, P) == pytest.approx(0.16 + 0.08 + 0.096 + 0.08)
+    assert protective_distance(-2.0, -1.0, P) == pytest.approx(0.08)  # moving away counts 0
 
 
-def test_speed_scale_is_zero_inside_sp_one_beyond_the_band_and_linear_between():
-    sp = protective_distance(1.0, P)  # 0.505 m
-    assert speed_scale(0.50, sp, P.slowdown_band) == 0.0
-    assert speed_scale(sp + 0.025, sp, P.slowdown_band) == pytest.approx(0.25)
-    assert speed_scale(sp + 0.075, sp, P.slowdown_band) == pytest.approx(0.75)
-    assert speed_scale(0.70, sp, P.slowdown_band) == 1.0
-    assert speed_scale(0.51, sp, 0.0) == 1.0 and speed_scale(0.50, sp, 0.0) == 0.0
+def test_braking_model_time_and_distance():
+    assert stopping_time(0.0, P) == pytest.approx(0.02)
+    assert stopping_time(1.0, P) == pytest.approx(0.27)
+    assert stopping_distance(0.5, P) == pytest.approx(0.5 * 0.02 + 0.25 / 8)
+    assert P.deceleration == pytest.approx(4.0)
 
 
-def test_approach_speed_is_the_velocity_component_towards_the_nearest_robot_point():
-    chain = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0]])
-    hand = np.array([0.0, 0.5, 0.0])  # nearest point (0, 0, 0)
-    sep, v = approach_speed(hand, np.array([0.3, -1.0, 0.0]), chain)
-    assert sep == pytest.approx(0.5) and v == pytest.approx(1.0)
-    assert approach_speed(hand, np.array([0.0, 1.0, 0.0]), chain)[1] == 0.0
-    # Near the corner the last segment is nearest: (0.7, 0.5) -> (1, 0.5), 0.3 m away.
-    sep, v = approach_speed(np.array([0.7, 0.5, 0.0]), np.array([2.0, 0.0, 0.0]), chain)
-    assert sep == pytest.approx(0.3) and v == pytest.approx(2.0)
+def test_allowed_speed_is_the_fastest_whose_protective_distance_fits_less_the_band():
+    for v_h, d in [(0.0, 0.3), (0.0, 0.4), (0.5, 0.6), (1.2, 0.85)]:
+        v = allowed_speed(d, v_h, P)
+        assert 0.0 < v < 1.0
+        # S_p plus the band at that speed (0.1 m at the top speed 1 m/s) fills the separation.
+        assert protective_distance(v_h, v, P) + 0.1 * v == pytest.approx(d)
+    assert allowed_speed(0.08, 0.0, P) == 0.0  # not beyond a still robot's S_p: a stop
+    assert 0.0 < allowed_speed(0.085, 0.0, P) < 0.05  # just beyond it: a creep
+    assert allowed_speed(0.2, 1.0, P) == 0.0  # 1 m/s approach: 0.12 + 0.08
+    assert allowed_speed(2.0, 0.0, P) == 1.0  # capped at the top speed
+    # A slower robot needs less separation, so nearer the person it may still move.
+    assert allowed_speed(0.25, 0.0, P) < allowed_speed(0.35, 0.0, P)
 
 
-def test_parameters_reject_negative_values():
+def test_approach_speed_is_the_component_towards_the_robot():
+    n = np.array([1.0, 0.0, 0.0])
+    assert approach_speed(np.array([0.6, 0.8, 0.0]), n) == pytest.approx(0.6)
+    assert approach_speed(np.array([-0.6, 0.8, 0.0]), n) == 0.0
+
+
+def test_parameters_are_checked():
     with pytest.raises(ValueError, match="reaction_time must be >= 0"):
         SeparationParameters(reaction_time=-0.1)
-    with pytest.raises(ValueError, match="robot_speed must be >= 0"):
-        dc.replace(P, robot_speed=math.nan)
+    with pytest.raises(ValueError, match="stop_category must be 1 or 2"):
+        dc.replace(P, stop_category=0)
+    with pytest.raises(ValueError, match="braking_time and top_speed must be > 0"):
+        dc.replace(P, braking_time=0.0)
 
 
-@pytest.fixture(scope="module")
-def monitor():
-    """A monitor whose robot is the segment (0, 0, 0)-(0.5, 0, 0) on one body."""
-    plant = MultibodyPlant(0.0)
-    body = plant.AddRigidBody("link", SpatialInertia.SolidCubeWithDensity(1000.0, 0.1))
-    frames = [
-        plant.AddFrame(FixedOffsetFrame(name, body.body_frame(), RigidTransform(p)))
-        for name, p in [("a", [0.0, 0.0, 0.0]), ("b", [0.5, 0.0, 0.0])]
-    ]
-    plant.Finalize()
-    return SpeedSeparationMonitor(frames, P)
+class Spheres:
+    """A person sphere (r 0.05 m) at the origin and a robot sphere (r 0.05 m) at x = 0.5 m,
+    two free bodies in one SceneGraph; the monitor's updates are applied by hand."""
 
-
-class Feed:
-    """Steps the monitor alone, holding each 30 Hz measurement until the next frame."""
-
-    def __init__(self, monitor):
-        self.m = monitor
-        self.context = monitor.CreateDefaultContext()
-        monitor.GetInputPort("body_poses").FixValue(
-            self.context, AbstractValue.Make([RigidTransform(), RigidTransform()])
+    def __init__(self, params=P):
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
+        inertia = SpatialInertia.SolidSphereWithDensity(1000.0, 0.05)
+        self.bodies = []
+        for name in ("person", "robot"):
+            body = plant.AddRigidBody(name, inertia)
+            g = plant.RegisterCollisionGeometry(
+                body, RigidTransform(), Sphere(0.05), name, CoulombFriction(1.0, 1.0)
+            )
+            self.bodies.append((g, body.index()))
+        plant.Finalize()
+        self.plant = plant
+        self.monitor = builder.AddSystem(
+            SpeedSeparationMonitor(
+                [self.bodies[0]], [self.bodies[1]], (self.bodies[1][1], np.zeros(3)), params
+            )
         )
-        self.simulator = Simulator(monitor, self.context)
-        self.simulator.Initialize()
-        self.frame = 0
+        builder.Connect(scene_graph.get_query_output_port(), self.monitor.get_input_port(0))
+        builder.Connect(plant.get_body_poses_output_port(), self.monitor.get_input_port(1))
+        builder.Connect(
+            plant.get_body_spatial_velocities_output_port(), self.monitor.get_input_port(2)
+        )
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self.pc = plant.GetMyContextFromRoot(self.context)
+        self.mc = self.monitor.GetMyContextFromRoot(self.context)
+        self.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0])
 
-    def measure(self, hand):
-        self.m.GetInputPort("hand_position").FixValue(self.context, np.asarray(hand, float))
-        self.frame += 1
-        self.simulator.AdvanceTo(self.frame * FRAME)
+    def place(self, person, robot, v_person=(0.0, 0.0, 0.0), v_robot=(0.0, 0.0, 0.0)):
+        for (_, index), p, v in [(self.bodies[0], person, v_person), (self.bodies[1], robot, v_robot)]:  # fmt: skip
+            body = self.plant.get_body(index)
+            self.plant.SetFreeBodyPose(self.pc, body, RigidTransform(p))
+            self.plant.SetFreeBodySpatialVelocity(
+                self.pc, body, SpatialVelocity(np.zeros(3), np.asarray(v, float))
+            )
+
+    def tick(self):
+        values = self.monitor.EvalUniquePeriodicDiscreteUpdate(self.mc)
+        self.mc.SetDiscreteState(values)
 
     def out(self, name):
-        return self.m.GetOutputPort(name).Eval(self.context)[0]
+        return self.monitor.GetOutputPort(name).Eval(self.mc)[0]
 
 
-def test_before_any_measurement_nobody_is_there(monitor):
-    feed = Feed(monitor)
-    for _ in range(3):
-        feed.measure([np.nan] * 3)
-    assert feed.out("speed_scale") == 1.0 and math.isinf(feed.out("separation"))
-    assert feed.out("protective_distance") == pytest.approx(STILL)
+def test_monitor_measures_surfaces_and_slows_a_fast_robot_near_a_still_person():
+    s = Spheres()
+    other = s.monitor.CreateDefaultContext()
+    s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_robot=[0.0, 1.0, 0.0])  # robot passing by
+    s.tick()
+    assert s.out("separation") == pytest.approx(0.4)  # 0.5 between centres less two radii
+    assert s.out("protective_distance") == pytest.approx(protective_distance(0.0, 1.0, P))
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4, 0.0, P))
+    assert 0.0 < s.out("speed_scale") < 1.0
+    log = s.monitor.read(s.mc)
+    assert (log.violations, log.ticks, log.slowed_share, log.stopped_share) == (0, 1, 1.0, 0.0)
+    assert log.min_separation == pytest.approx(0.4)
+    assert s.monitor.GetOutputPort("speed_scale").Eval(other)[0] == 1.0  # untouched Context
 
 
-def test_an_approaching_hand_slows_then_stops_the_robot_and_a_dropout_holds_it(monitor):
-    feed = Feed(monitor)
-    other = monitor.CreateDefaultContext()  # a second Context stays untouched
-    # The hand comes straight at the segment's middle at 1 m/s: y = 1 - t at frame time t.
-    for k in range(12):
-        feed.measure([0.25, 1.0 - k * FRAME, 0.0])
-    position, velocity = monitor.hand_estimate(feed.context)
-    np.testing.assert_allclose(velocity, [0.0, -1.0, 0.0], atol=1e-9)
-    y = 1.0 - 11 * FRAME  # the last frame's position: 0.633 m
-    assert position[1] == pytest.approx(y)
-    assert feed.out("separation") == pytest.approx(y)
-    assert feed.out("protective_distance") == pytest.approx(STILL + 0.25)
-    assert feed.out("speed_scale") == 1.0  # 0.633 > 0.505 + 0.1
-    feed.measure([0.25, 1.0 - 12 * FRAME, 0.0])  # y = 0.6: inside the band
-    assert feed.out("speed_scale") == pytest.approx((0.6 - 0.505) / 0.1)
-    for k in range(13, 16):
-        feed.measure([0.25, 1.0 - k * FRAME, 0.0])  # y = 0.5: inside S_p
-    assert feed.out("speed_scale") == 0.0
-    # A dropout: the last position and speed are held, so the robot stays stopped.
-    for _ in range(5):
-        feed.measure([np.nan] * 3)
-    assert feed.out("separation") == pytest.approx(0.5)
-    assert feed.out("speed_scale") == 0.0
-    # The hand is back and still at 0.58 m (no noise): the velocity decays to 0 over 4 frames,
-    # S_p falls back to 0.255 m and the robot resumes at full speed.
-    for _ in range(8):
-        feed.measure([0.25, 0.58, 0.0])
-    np.testing.assert_allclose(monitor.hand_estimate(feed.context)[1], 0.0, atol=1e-12)
-    assert feed.out("protective_distance") == pytest.approx(STILL)
-    assert feed.out("speed_scale") == 1.0
-    assert monitor.GetOutputPort("speed_scale").Eval(other)[0] == 1.0
-    assert math.isinf(monitor.GetOutputPort("separation").Eval(other)[0])
+def test_an_approaching_person_stops_the_robot_and_counts_a_violation_while_it_moves():
+    s = Spheres()
+    # The person comes at the robot at 3 m/s: S_p = 3 (0.1 + 0.27) + 0.325 = 1.435 m > 0.4 m,
+    # and even a still robot's, 3 (0.1 + 0.02) + 0.08 = 0.44 m, does not fit: a stop.
+    s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_person=[3.0, 0.0, 0.0], v_robot=[0, 1.0, 0])
+    s.tick()
+    assert s.out("protective_distance") == pytest.approx(1.435)
+    assert s.out("speed_scale") == 0.0
+    # The robot at rest: nearer than S_p is no violation.
+    s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_person=[3.0, 0.0, 0.0])
+    s.tick()
+    # Moving away, the person needs only the still person's distance.
+    s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_person=[-3.0, 0.0, 0.0])
+    s.tick()
+    assert s.out("protective_distance") == pytest.approx(0.08)
+    log = s.monitor.read(s.mc)
+    assert (log.violations, log.unbraked, log.ticks) == (1, 1, 3)  # nothing had slowed it
+    assert log.stopped_share == pytest.approx(2 / 3)
 
 
-def test_a_hand_moving_away_needs_only_the_still_hand_distance(monitor):
-    feed = Feed(monitor)
-    for k in range(4):
-        feed.measure([0.25, 0.1 + 2.0 * k * FRAME, 0.0])  # receding at 2 m/s, to 0.3 m
-    assert feed.out("protective_distance") == pytest.approx(STILL)
-    assert feed.out("speed_scale") == pytest.approx((0.3 - STILL) / 0.1)
+def test_category_1_resumes_only_at_full_clearance_category_2_at_once():
+    for category, expected in [(1, 0.0), (2, None)]:
+        s = Spheres(dc.replace(P, stop_category=category))
+        s.place([0.0, 0.0, 0.0], [0.18, 0.0, 0.0])  # 0.08 m apart, a still robot's S_p: a stop
+        s.tick()
+        assert s.out("speed_scale") == 0.0
+        s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0])  # 0.4 m: some speed allowed again
+        s.tick()
+        scale = s.out("speed_scale")
+        assert scale == (expected if expected is not None else allowed_speed(0.4, 0.0, P))
+        s.place([0.0, 0.0, 0.0], [2.0, 0.0, 0.0])  # far: full speed, the latch released
+        s.tick()
+        assert s.out("speed_scale") == 1.0

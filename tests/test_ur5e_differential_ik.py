@@ -177,7 +177,7 @@ def test_speed_scale_limits_the_tcp_speed_and_zero_stops_the_robot(controller, s
     for _ in range(30):
         stopped.step(command)
     stopped.scale = 0.0
-    for _ in range(40):  # braking from 1 m/s at 4.5 m/s^2 takes about 0.22 s
+    for _ in range(60):  # braking from 1 m/s: 24 ms, then 5 m/s^2 for about 0.2 s
         stopped.step(command)
     before = stopped.log[-1][4].translation()
     for _ in range(50):
@@ -225,38 +225,60 @@ def _steps_in(run, mode: str) -> int:
     return sum(1 for entry in run.log if entry[1] == mode)
 
 
-def test_half_scale_runs_the_same_segment_at_half_the_speed_in_twice_the_time(controller, scenario):
+def test_half_scale_caps_the_speed_on_the_same_path(controller, scenario):
     runs = {}
     for scale in (1.0, 0.5):
         run = KinematicRun(controller, _poses(scenario), scale=scale)
         run.run_until(np.array([task.PICK, 0]), lambda r: r.c.mode(r.x) == "descend")
         runs[scale] = run
     full, half = runs[1.0], runs[0.5]
-    n_full, n_half = _steps_in(full, "to_pregrasp"), _steps_in(half, "to_pregrasp")
-    assert n_half == pytest.approx(2 * n_full, abs=3)
     speed = {k: np.linalg.norm(np.diff(_tcp_path(r), axis=0), axis=1) / DT for k, r in runs.items()}
-    assert speed[0.5].max() == pytest.approx(0.5 * speed[1.0].max(), rel=0.02)
-    # The same path: the half-speed TCP at step 2k is where the full-speed one was at step k.
-    p_full, p_half = _tcp_path(full), _tcp_path(half)
-    k = np.arange(1, n_full // 2)
-    assert np.max(np.linalg.norm(p_half[2 * k - 1] - p_full[k - 1], axis=1)) < 0.01
-    np.testing.assert_allclose(p_half[-1], p_full[-1], atol=0.002)
+    assert speed[0.5].max() == pytest.approx(0.5, rel=0.02)
+    assert speed[1.0].max() > 0.9
+    assert _steps_in(half, "to_pregrasp") > 1.5 * _steps_in(full, "to_pregrasp")
+    np.testing.assert_allclose(_tcp_path(half)[-1], _tcp_path(full)[-1], atol=0.002)
 
 
-def test_zero_scale_freezes_the_tool_at_once_and_resuming_completes_the_same_motion(
+def test_trapezoid_brakes_to_the_cap_after_the_delay_at_the_braking_deceleration():
+    v0, a, dt = 0.98, 2.0, DT
+    s, v = 0.0, v0
+    s, v = trapezoid_step(s, v, 10.0, 1.0, 4.5, dt, cap=0.0, brake=0.0)  # the braking delay
+    assert v == pytest.approx(v0)
+    steps = 0
+    while v > 0:
+        s, v = trapezoid_step(s, v, 10.0, 1.0, 4.5, dt, cap=0.0, brake=a)
+        steps += 1
+    assert steps == math.ceil(v0 / (a * dt))  # v falls by a dt a step
+    # The distance is the model's v0 dt + v0^2 / (2 a) to within one step's travel.
+    assert s == pytest.approx(v0 * dt + v0**2 / (2 * a), abs=v0 * dt)
+    # A cap above the speed changes nothing; one below the speed is approached, not undershot.
+    assert trapezoid_step(0.0, 0.5, 10.0, 1.0, 4.5, dt, cap=0.8, brake=a)[1] == 0.5 + 4.5 * dt
+    assert trapezoid_step(0.0, 0.5, 10.0, 1.0, 4.5, dt, cap=0.49, brake=a)[1] == 0.49
+
+
+def test_a_stop_brakes_along_the_path_over_the_models_stopping_distance_and_resumes(
     controller, scenario
 ):
+    lim = controller.limits
     command = np.array([task.PICK, 0])
     reference = KinematicRun(controller, _poses(scenario))
     reference.run_until(command, lambda r: r.c.mode(r.x) == "descend")
     run = KinematicRun(controller, _poses(scenario))
-    for _ in range(25):  # mid-segment, moving fast
+    for _ in range(25):  # mid-segment, at the top speed
         run.step(command)
-    assert np.linalg.norm(_tcp_path(run)[-1] - _tcp_path(run)[-2]) / DT > 0.5
+    v0 = run.x[23]  # the path speed (the state's _SDOT)
+    assert v0 == pytest.approx(0.98, abs=0.01)
+    start = _tcp_path(run)[-1]
     run.scale = 0.0
-    run.step(command)  # the last period's motion ends here
+    for _ in range(70):  # 24 ms, then about 0.2 s braking at 5 m/s^2
+        run.step(command)
+    travelled = np.linalg.norm(_tcp_path(run)[-1] - start)
+    model = v0 * lim.braking_delay + v0**2 / (2 * lim.braking_deceleration)
+    assert travelled == pytest.approx(model, abs=0.015)  # within a 10 ms control step or so
+    speeds = np.linalg.norm(np.diff(_tcp_path(run)[-71:], axis=0), axis=1) / DT
+    assert np.max(-np.diff(speeds[5:])) / DT < 1.2 * lim.braking_deceleration
     frozen = _tcp_path(run)[-1]
-    for _ in range(60):  # 0.6 s stopped: the tool stays put and the segment waits
+    for _ in range(60):  # stopped: the tool stays put and the segment waits
         run.step(command)
     np.testing.assert_allclose(_tcp_path(run)[-60:], np.tile(frozen, (60, 1)), atol=1e-7)
     assert run.c.mode(run.x) == "to_pregrasp"
@@ -266,14 +288,13 @@ def test_zero_scale_freezes_the_tool_at_once_and_resuming_completes_the_same_mot
     path = _tcp_path(run)
     # It arrives where the uninterrupted run arrived, along the same straight segment ...
     np.testing.assert_allclose(path[-1], _tcp_path(reference)[-1], atol=0.002)
-    start, end = _tcp_path(reference)[0], _tcp_path(reference)[-1]
-    u = (end - start) / np.linalg.norm(end - start)
-    off_line = path - start - np.outer((path - start) @ u, u)
+    p0, p1 = _tcp_path(reference)[0], _tcp_path(reference)[-1]
+    u = (p1 - p0) / np.linalg.norm(p1 - p0)
+    off_line = path - p0 - np.outer((path - p0) @ u, u)
     assert np.max(np.linalg.norm(off_line, axis=1)) < 0.005
     # ... and re-accelerates smoothly, at about tcp_acceleration (4.5 m/s^2) at most.
     speeds = np.linalg.norm(np.diff(path[resumed - 1 :], axis=0), axis=1) / DT
     assert np.max(np.diff(speeds)) / DT < 1.5 * 4.5
-    assert len(run.log) - resumed > _steps_in(reference, "to_pregrasp") - 25
 
 
 def test_on_target_the_arm_is_given_the_qp_s_answer_zero_without_solving(controller):
