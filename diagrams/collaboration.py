@@ -195,6 +195,7 @@ class RunSummary:
     safety_violations: int | None = None
     unbraked_violations: int | None = None
     min_surface_separation: float | None = None
+    min_moving_separation: float | None = None  # the same while the robot moves
     slowed_share: float | None = None
     stopped_share: float | None = None
     sim_time: float = 0.0
@@ -233,6 +234,7 @@ class RunSummary:
                 safety_violations=self.safety_violations,
                 unbraked_violations=self.unbraked_violations,
                 min_surface_separation=self.min_surface_separation,
+                min_moving_separation=self.min_moving_separation,
                 slowed_share=self.slowed_share,
                 stopped_share=self.stopped_share,
                 sim_time=self.sim_time,
@@ -313,6 +315,7 @@ class SimulationResult:
             summary.safety_violations = self.safety.violations
             summary.unbraked_violations = self.safety.unbraked
             summary.min_surface_separation = self.safety.min_separation
+            summary.min_moving_separation = self.safety.min_moving_separation
             summary.slowed_share = self.safety.slowed_share
             summary.stopped_share = self.safety.stopped_share
         if not self.success:

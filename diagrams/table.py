@@ -56,6 +56,7 @@ METRICS = [
     ("safety_violations", "protective-separation violations (ticks)", ".1f"),
     ("unbraked_violations", "of which unbraked (ticks)", ".1f"),
     ("min_surface_separation", "min. surface separation (m)", ".3f"),
+    ("min_moving_separation", "min. surface separation, robot moving (m)", ".3f"),
     ("slowed_share", "share of time slowed", ".3f"),
     ("stopped_share", "share of time stopped", ".3f"),
 ]
@@ -218,6 +219,7 @@ def format_table(table: dict, wall_time: float | None = None) -> str:
     for label, key, stat, fmt in [
         ("min. separation over runs (m)", "min_separation", "min", ".3f"),
         ("min. surface separation over runs (m)", "min_surface_separation", "min", ".3f"),
+        ("the same, robot moving (m)", "min_moving_separation", "min", ".3f"),
         ("most violations in a run (ticks)", "safety_violations", "max", ".0f"),
     ]:
         cells = [label]

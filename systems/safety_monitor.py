@@ -38,8 +38,9 @@ separation violations (ticks where the robot moves, TCP faster than ``MOVING_SPE
 person geometry is nearer than its S_p at the robot's measured speed), and of those the unbraked
 ones (the previous tick had allowed the robot's speed: no slowing down was under way; the others
 are a body part speeding up towards the robot faster than the robot can brake, so its S_p grows
-past the separation while the robot decelerates), the minimum surface separation, and the
-shares of ticks slowed (0 < scale < 1) and stopped (scale 0).
+past the separation while the robot decelerates), the minimum surface separation (over all
+ticks, and over the ticks the robot moves), and the shares of ticks slowed (0 < scale < 1) and
+stopped (scale 0).
 
 Outputs are read from the state the last periodic update wrote (one period of delay, part of the
 reaction time). The numerical core is :func:`protective_distance`, :func:`allowed_speed`,
@@ -136,19 +137,26 @@ def protective_distance(hand_speed: float, robot_speed: float, p: SeparationPara
     )
 
 
-def allowed_speed(separation: float, hand_speed: float, p: SeparationParameters) -> float:
-    """The largest robot speed v in [0, top_speed] with S_p(v) + band v / top_speed at most
-    ``separation`` (0 when not even a still robot's S_p fits), m/s: the slow-down band is the
-    full ``slowdown_band`` at the top speed and shrinks with the speed, so a robot slowing down
-    near a still person creeps up to S_p itself rather than stopping a band short of it.
+def allowed_speed(
+    separation: float, hand_speed: float, p: SeparationParameters, lag: float = 0.0
+) -> float:
+    """The largest robot speed v in [0, top_speed] with
 
-    S_p + band v / top is A + B v + v^2 / (2 a) in v; this solves it."""
+        S_p(v) + (v + v_h) lag + band v / top_speed <= separation
+
+    (0 when not even a still robot's S_p fits), m/s. ``lag`` is the time from this decision to
+    the robot's braking (the monitor's period and the braking delay), over which both keep
+    moving; the slow-down band is the full ``slowdown_band`` at the top speed and shrinks with
+    the speed, so a robot slowing down near a still person creeps up to S_p itself rather than
+    stopping a band short of it.
+
+    The left side is A + B v + v^2 / (2 a) in v; this solves it."""
     v_h = max(float(hand_speed), 0.0)
-    room = separation - v_h * (p.reaction_time + p.braking_delay) - p.margins
+    room = separation - v_h * (p.reaction_time + p.braking_delay + lag) - p.margins
     if room <= 0.0:
         return 0.0
     a = p.deceleration
-    b = v_h / a + p.reaction_time + p.braking_delay + p.slowdown_band / p.top_speed
+    b = v_h / a + p.reaction_time + p.braking_delay + lag + p.slowdown_band / p.top_speed
     v = a * (math.sqrt(b * b + 2.0 * room / a) - b)
     return min(v, p.top_speed)
 
@@ -172,6 +180,7 @@ class SafetyLog:
     violations: int  # ticks with the robot moving nearer than S_p
     unbraked: int  # of those, ticks where the monitor had allowed the robot's speed
     min_separation: float | None  # smallest surface separation, m (None: no tick)
+    min_moving_separation: float | None  # the same while the robot moves (None: it never did)
     slowed_share: float  # share of ticks with 0 < scale < 1
     stopped_share: float  # share of ticks with scale 0
     ticks: int
@@ -179,8 +188,8 @@ class SafetyLog:
 
 # State layout.
 (_SCALE, _SEPARATION, _PROTECTIVE, _LATCHED, _TICKS, _VIOLATIONS, _MIN_SEPARATION, _SLOWED,
- _STOPPED, _UNBRAKED) = range(10)  # fmt: skip
-_SIZE = 10
+ _STOPPED, _UNBRAKED, _MIN_MOVING) = range(11)  # fmt: skip
+_SIZE = 11
 
 
 class SpeedSeparationMonitor(LeafSystem):
@@ -208,6 +217,7 @@ class SpeedSeparationMonitor(LeafSystem):
         if not period > 0:
             raise ValueError("SpeedSeparationMonitor: the period must be positive")
         self._params = params
+        self._lag = period + params.braking_delay
         self._person = [(g, int(b)) for g, b in person]
         self._robot = [(g, int(b)) for g, b in robot]
         self._tcp_body, self._p_BT = int(tcp[0]), np.asarray(tcp[1], dtype=float)
@@ -224,7 +234,7 @@ class SpeedSeparationMonitor(LeafSystem):
         initial[_SCALE] = 1.0
         initial[_SEPARATION] = np.inf
         initial[_PROTECTIVE] = protective_distance(0.0, 0.0, params)
-        initial[_MIN_SEPARATION] = np.inf
+        initial[_MIN_SEPARATION] = initial[_MIN_MOVING] = np.inf
         self._state = self.DeclareDiscreteState(initial)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
         xd = {self.discrete_state_ticket(self._state)}
@@ -254,6 +264,9 @@ class SpeedSeparationMonitor(LeafSystem):
             violations=int(x[_VIOLATIONS]),
             unbraked=int(x[_UNBRAKED]),
             min_separation=float(x[_MIN_SEPARATION]) if ticks else None,
+            min_moving_separation=(
+                float(x[_MIN_MOVING]) if math.isfinite(x[_MIN_MOVING]) else None
+            ),
             slowed_share=float(x[_SLOWED]) / ticks if ticks else 0.0,
             stopped_share=float(x[_STOPPED]) / ticks if ticks else 0.0,
             ticks=ticks,
@@ -300,7 +313,7 @@ class SpeedSeparationMonitor(LeafSystem):
         ):
             v_h = approach_speed(_point_velocity(poses, velocities, body, p_A), n)
             v_h = max(v_h, p.assumed_approach_speed)
-            allowed = min(allowed, allowed_speed(d, v_h, p))
+            allowed = min(allowed, allowed_speed(d, v_h, p, self._lag))
             s_p = protective_distance(v_h, v_r, p)
             separation = min(separation, d)
             if d - s_p < worst:
@@ -323,6 +336,8 @@ class SpeedSeparationMonitor(LeafSystem):
         x[_VIOLATIONS] += violation
         x[_UNBRAKED] += unbraked
         x[_MIN_SEPARATION] = min(x[_MIN_SEPARATION], separation)
+        if v_r > MOVING_SPEED:
+            x[_MIN_MOVING] = min(x[_MIN_MOVING], separation)
         x[_SLOWED] += 0.0 < scale < 1.0
         x[_STOPPED] += scale <= 0.0
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)

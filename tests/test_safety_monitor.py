@@ -67,6 +67,9 @@ def test_allowed_speed_is_the_fastest_whose_protective_distance_fits_less_the_ba
     assert 0.0 < allowed_speed(0.085, 0.0, P) < 0.05  # just beyond it: a creep
     assert allowed_speed(0.2, 1.0, P) == 0.0  # 1 m/s approach: 0.12 + 0.08
     assert allowed_speed(2.0, 0.0, P) == 1.0  # capped at the top speed
+    # Over a lag before braking both keep moving: (v + v_h) lag more.
+    v = allowed_speed(0.6, 0.5, P, lag=0.03)
+    assert protective_distance(0.5, v, P) + (v + 0.5) * 0.03 + 0.1 * v == pytest.approx(0.6)
     # A slower robot needs less separation, so nearer the person it may still move.
     assert allowed_speed(0.25, 0.0, P) < allowed_speed(0.35, 0.0, P)
 
@@ -142,11 +145,12 @@ def test_monitor_measures_surfaces_and_slows_a_fast_robot_near_a_still_person():
     s.tick()
     assert s.out("separation") == pytest.approx(0.4)  # 0.5 between centres less two radii
     assert s.out("protective_distance") == pytest.approx(protective_distance(0.0, 1.0, P))
-    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4, 0.0, P))
+    lag = 0.01 + P.braking_delay  # the monitor's period and the braking delay
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4, 0.0, P, lag))
     assert 0.0 < s.out("speed_scale") < 1.0
     log = s.monitor.read(s.mc)
     assert (log.violations, log.ticks, log.slowed_share, log.stopped_share) == (0, 1, 1.0, 0.0)
-    assert log.min_separation == pytest.approx(0.4)
+    assert log.min_separation == log.min_moving_separation == pytest.approx(0.4)
     assert s.monitor.GetOutputPort("speed_scale").Eval(other)[0] == 1.0  # untouched Context
 
 
@@ -179,7 +183,8 @@ def test_category_1_resumes_only_at_full_clearance_category_2_at_once():
         s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0])  # 0.4 m: some speed allowed again
         s.tick()
         scale = s.out("speed_scale")
-        assert scale == (expected if expected is not None else allowed_speed(0.4, 0.0, P))
+        lag = 0.01 + P.braking_delay
+        assert scale == (expected if expected is not None else allowed_speed(0.4, 0.0, P, lag))
         s.place([0.0, 0.0, 0.0], [2.0, 0.0, 0.0])  # far: full speed, the latch released
         s.tick()
         assert s.out("speed_scale") == 1.0
