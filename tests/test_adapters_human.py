@@ -4,11 +4,12 @@ scenario's settings reach the systems' parameters."""
 import inspect
 import json
 import math
+import re
 
 import pytest
 
 from diagrams import adapters
-from diagrams.scenario import Scenario, load_scenario
+from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from systems import rates
 from systems.human_arm_generator import GeneratorParams
 from systems.perception import GazeParams, MocapParams, ObjectParams
@@ -95,3 +96,17 @@ def test_scenario_settings_reach_the_systems():
     limits = adapters.motion_limits(s)
     assert limits.braking_deceleration == pytest.approx(2.0)
     assert limits.braking_delay == s.safety.braking_delay
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("safety.stop_category=0", "safety.stop_category: must be 1 or 2, got 0"),
+        ("safety.braking_time=0.0", "safety.braking_time: must be in (0, 5] s"),
+        ("safety.intrusion=-0.01", "safety.intrusion: must be in [0.0, 1.0] m"),
+        ("safety.assumed_approach_speed=4", "safety.assumed_approach_speed: must be in"),
+    ],
+)
+def test_bad_safety_fields_are_named(override, message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_scenario(None, [override])
