@@ -67,7 +67,7 @@ from collections.abc import Sequence
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.geometry import QueryObject
+from pydrake.geometry import Box, Capsule, Cylinder, Ellipsoid, QueryObject, Sphere
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -169,8 +169,24 @@ def approach_speed(velocity: np.ndarray, direction: np.ndarray) -> float:
 def _point_velocity(poses, velocities, body: int, p_W: np.ndarray) -> np.ndarray:
     """World velocity of the point ``p_W`` fixed on body ``body``."""
     V = velocities[body]
-    r = p_W - poses[body].translation()
-    return V.translational() + np.cross(V.rotational(), r)
+    rx, ry, rz = p_W - poses[body].translation()
+    wx, wy, wz = V.rotational()
+    return V.translational() + np.array([wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx])
+
+
+def bounding_radius(shape) -> float:
+    """Radius of a sphere about the shape's frame origin that contains it (inf if unknown)."""
+    if isinstance(shape, Sphere):
+        return shape.radius()
+    if isinstance(shape, Box):
+        return 0.5 * float(np.linalg.norm(shape.size()))
+    if isinstance(shape, Capsule):
+        return 0.5 * shape.length() + shape.radius()
+    if isinstance(shape, Cylinder):
+        return math.hypot(0.5 * shape.length(), shape.radius())
+    if isinstance(shape, Ellipsoid):
+        return max(shape.a(), shape.b(), shape.c())
+    return math.inf
 
 
 @dc.dataclass
@@ -218,6 +234,7 @@ class SpeedSeparationMonitor(LeafSystem):
             raise ValueError("SpeedSeparationMonitor: the period must be positive")
         self._params = params
         self._lag = period + params.braking_delay
+        self._radius = None  # bounding radii per geometry, from the first query (shapes are fixed)
         self._person = [(g, int(b)) for g, b in person]
         self._robot = [(g, int(b)) for g, b in robot]
         self._tcp_body, self._p_BT = int(tcp[0]), np.asarray(tcp[1], dtype=float)
@@ -279,22 +296,42 @@ class SpeedSeparationMonitor(LeafSystem):
         v = _point_velocity(poses, velocities, self._tcp_body, p)
         return math.sqrt(v.dot(v))
 
+    def _bounds(self, query) -> None:
+        """Each geometry's bounding-sphere radius about its frame's origin, from its shape."""
+        inspector = query.inspector()
+        self._radius = {}
+        for g, _ in self._person + self._robot:
+            self._radius[g] = bounding_radius(inspector.GetShape(g))
+        self._person_r = np.array([self._radius[g] for g, _ in self._person])
+        self._robot_r = np.array([self._radius[g] for g, _ in self._robot])
+
     def nearest(self, query) -> list[tuple]:
         """Per person geometry: (separation, witness on the person, unit direction to the
-        robot), from SceneGraph's signed distances to every robot geometry."""
+        robot), from SceneGraph's signed distances to the robot's geometries. Bounding spheres
+        order the pairs and skip those that cannot be nearer than the nearest found (their
+        centre distance less the radii is a lower bound on the signed distance)."""
+        if self._radius is None:
+            self._bounds(query)
+        poses_p = [query.GetPoseInWorld(g) for g, _ in self._person]
+        centres_p = np.array([X.translation() for X in poses_p])
+        centres_r = np.array([query.GetPoseInWorld(g).translation() for g, _ in self._robot])
+        gaps = np.linalg.norm(centres_p[:, None, :] - centres_r[None, :, :], axis=2)
+        lower = gaps - self._person_r[:, None] - self._robot_r[None, :]
         out = []
-        for g_person, _ in self._person:
+        for i, (g_person, _) in enumerate(self._person):
             best = None
-            for g_robot, _ in self._robot:
-                pair = query.ComputeSignedDistancePairClosestPoints(g_person, g_robot)
+            for j in np.argsort(lower[i]):
+                if best is not None and lower[i, j] >= best.distance:
+                    break
+                pair = query.ComputeSignedDistancePairClosestPoints(g_person, self._robot[j][0])
                 if best is None or pair.distance < best.distance:
                     best = pair
             # nhat_BA_W points out of B towards A; the person's geometry is A or B.
             if best.id_A == g_person:
-                p_P = query.GetPoseInWorld(best.id_A).multiply(best.p_ACa)
+                p_P = poses_p[i].multiply(best.p_ACa)
                 n = -np.asarray(best.nhat_BA_W)
             else:
-                p_P = query.GetPoseInWorld(best.id_B).multiply(best.p_BCb)
+                p_P = poses_p[i].multiply(best.p_BCb)
                 n = np.asarray(best.nhat_BA_W)
             out.append((best.distance, p_P, n))
         return out
