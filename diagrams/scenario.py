@@ -165,11 +165,11 @@ class SafetyConfig:
     # 1 m/s TCP (1.18 rad/s at the shoulder) in 0.53 * 1.18 / 3.19 = 0.20 s. (The UR5e
     # hardware manual, ch. 9, gives its stops as graphs by speed, extension and payload.)
     braking_time: float = 0.2
-    # C, m: intrusion per ISO 13855:2010, 6.2.3: C = 8 (d - 14 mm) for a detection capability d
-    # up to 40 mm, 0 for a device that resolves a finger (d = 14 mm), as the body model's
-    # tracking does; and the separation is measured from the hand's geometry, which reaches to
-    # the fingertips, so no tracked-point-to-fingertip length is left over. (With d = 24 mm it
-    # would be 80 mm.)
+    # C, m: intrusion per ISO 13855:2010 (protective devices of detection capability d up to
+    # 40 mm): C = 8 (d - 14 mm), 0 for a device that resolves a finger (d = 14 mm), as the body
+    # model's tracking does; and the separation is measured from the hand's geometry, which
+    # reaches to the fingertips, so no tracked-point-to-fingertip length is left over. (With
+    # d = 24 mm it would be 80 mm.)
     intrusion: float = 0.0
     # Z_d, m: the person tracking's error: the mocap's per-axis noise (perception.mocap_noise,
     # 1 mm) at 3 sigma over three axes is 5 mm; doubled for the body model's fit.
@@ -177,8 +177,8 @@ class SafetyConfig:
     # Z_r, m: the robot's position error: the monitor reads the robot's joints (encoders; the
     # UR5e's pose repeatability is 0.03 mm, ISO 9283, UR5e technical specifications) and its
     # collision geometry; the joint PD tracks its command within a few mm. (A monitor built on
-    # the UR safety system's own position functions would take their 40 mm accuracy, UR5e
-    # hardware manual, 2.1.)
+    # the UR safety system's own position functions would take their 40 mm accuracy, UR
+    # e-Series hardware manual, functional safety table.)
     robot_uncertainty: float = 0.01
     # m: the robot's allowed speed is the largest whose S_p fits the separation less this band
     # (at the top speed; it shrinks with the speed), so it slows down before S_p is reached and
