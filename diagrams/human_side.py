@@ -253,7 +253,8 @@ def add_safety(builder, handles, scenario, controller=None):
     """Speed and separation monitoring between the person's body (hand, forearm, upper arm,
     torso, head: every proximity geometry of the person's model) and the robot's links and
     gripper, from SceneGraph's signed distances; its speed scale drives the robot's
-    ``controller`` (the same rule in every method with a robot; without one, the figures only)."""
+    ``controller``, whose commanded TCP speed it reads back (the same rule in every method with
+    a robot; without one, the figures only, with the robot's measured speed)."""
     plant = handles.plant
 
     def geometries(*instances):
@@ -287,4 +288,5 @@ def add_safety(builder, handles, scenario, controller=None):
         builder.Connect(
             monitor.GetOutputPort("speed_scale"), controller.GetInputPort("speed_scale")
         )
+        builder.Connect(controller.GetOutputPort("tcp_speed"), monitor.GetInputPort("robot_speed"))
     return monitor

@@ -23,7 +23,10 @@ Each person geometry gets its own ``v_h``: the velocity of its witness point (fr
 spatial velocity) along the direction to the nearest robot point, 0 when it moves away, and at
 least ``assumed_approach_speed`` (ISO 13855's 1.6 m/s where the speed is not measured; 0 by
 default: the measured speed). The
-robot's ``v_r`` is the TCP's measured speed (the gripper body's spatial velocity at the tcp).
+robot's ``v_r`` is its commanded TCP speed (the ``robot_speed`` input, from the controller), or,
+where that is not connected, the TCP's measured speed (the gripper body's spatial velocity at
+the tcp). The commanded speed is the robot's own motion: a stopped robot that a hand pushes
+aside is not moving in the sense of the rule.
 
 The speed scale output is ``allowed / top_speed`` where the allowed speed is the largest TCP
 speed whose S_p, for every person geometry, fits in its separation less a slow-down band
@@ -53,6 +56,7 @@ only wraps them.
     - query_object              (SceneGraph's QueryObject, for the signed distances)
     - body_poses                (the plant's body poses)
     - body_spatial_velocities   (the plant's body spatial velocities)
+    - robot_speed               (1: the controller's commanded TCP speed; optional)
     output_ports:
     - speed_scale               (1: in [0, 1], for the controller)
     - separation                (1: the smallest surface separation, m)
@@ -247,6 +251,7 @@ class SpeedSeparationMonitor(LeafSystem):
         self._velocities = self.DeclareAbstractInputPort(
             "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
         )
+        self._commanded = self.DeclareVectorInputPort("robot_speed", 1)
         initial = np.zeros(_SIZE)
         initial[_SCALE] = 1.0
         initial[_SEPARATION] = np.inf
@@ -290,7 +295,7 @@ class SpeedSeparationMonitor(LeafSystem):
         )
 
     def robot_speed(self, poses, velocities) -> float:
-        """The TCP's speed, m/s."""
+        """The TCP's measured speed, m/s."""
         X = poses[self._tcp_body]
         p = X.multiply(self._p_BT)
         v = _point_velocity(poses, velocities, self._tcp_body, p)
@@ -341,7 +346,10 @@ class SpeedSeparationMonitor(LeafSystem):
         p = self._params
         poses = self._poses.Eval(context)
         velocities = self._velocities.Eval(context)
-        v_r = self.robot_speed(poses, velocities)
+        if self._commanded.HasValue(context):
+            v_r = max(float(self._commanded.Eval(context)[0]), 0.0)
+        else:
+            v_r = self.robot_speed(poses, velocities)
         allowed = p.top_speed
         separation, protective, worst = math.inf, x[_PROTECTIVE], math.inf
         violation = False

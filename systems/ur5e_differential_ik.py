@@ -63,6 +63,7 @@ The numerical core is :class:`ArmKinematics` (FK and one differential-IK step) a
     - desired_state     (12: [q_d, v_d] for the plant's PD)
     - grasp_command     (1: cube index to hold, or -1; to the attachment's robot_grasp)
     - status            (6: the agent status of systems.packing_task)
+    - tcp_speed         (1: the commanded path speed, m/s; 0 at rest)
 """
 
 from __future__ import annotations
@@ -388,6 +389,10 @@ class PickPlaceController:
     def grasp_command(self, x: np.ndarray) -> int:
         return int(x[_GRASP])
 
+    def tcp_speed(self, x: np.ndarray) -> float:
+        """The commanded speed along the path (0 outside a segment), m/s."""
+        return float(x[_SDOT]) if int(x[_MODE]) in _SEGMENT_MODES else 0.0
+
     # ----------------------------------------------------------------------------- update
     def update(
         self,
@@ -639,6 +644,12 @@ class Ur5eDifferentialIk(LeafSystem):
             BasicVector(task.STATUS_SIZE),
             self._calc_status,
             xd | {self._attached.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "tcp_speed",
+            BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, self.core.tcp_speed(self._x(context))),
+            xd,
         )
 
     def _x(self, context) -> np.ndarray:

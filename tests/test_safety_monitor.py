@@ -188,3 +188,19 @@ def test_category_1_resumes_only_at_full_clearance_category_2_at_once():
         s.place([0.0, 0.0, 0.0], [2.0, 0.0, 0.0])  # far: full speed, the latch released
         s.tick()
         assert s.out("speed_scale") == 1.0
+
+
+def test_the_commanded_speed_is_the_robots_own_motion_a_pushed_robot_is_not_moving():
+    s = Spheres()
+    s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])  # commanded to rest
+    # The person pushes into the robot (penetration), which moves at 1 m/s under the push.
+    s.place([0.0, 0.0, 0.0], [0.09, 0.0, 0.0], v_person=[1.0, 0, 0], v_robot=[1.0, 0, 0])
+    s.tick()
+    log = s.monitor.read(s.mc)
+    assert log.min_separation == pytest.approx(-0.01)
+    assert log.violations == 0 and log.min_moving_separation is None
+    assert s.out("speed_scale") == 0.0
+    s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.5])  # now it is commanded to move
+    s.tick()
+    assert s.monitor.read(s.mc).violations == 1
+    assert s.out("protective_distance") == pytest.approx(protective_distance(1.0, 0.5, P))

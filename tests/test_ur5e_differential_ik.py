@@ -314,3 +314,12 @@ def test_on_target_the_arm_is_given_the_qp_s_answer_zero_without_solving(control
     x_off[12:15] = x_off[15:18]
     moved = controller.update(x_off, DT, np.array([task.NONE, -1.0]), poses.ravel(), -1, 1.0)
     assert np.abs(moved[6:12]).max() > 1e-3
+
+
+def test_tcp_speed_is_the_commanded_path_speed(controller, scenario):
+    run = KinematicRun(controller, _poses(scenario))
+    assert controller.tcp_speed(run.x) == 0.0  # idle
+    for _ in range(25):
+        run.step(np.array([task.PICK, 0]))
+    measured = np.linalg.norm(_tcp_path(run)[-1] - _tcp_path(run)[-2]) / DT
+    assert controller.tcp_speed(run.x) == pytest.approx(measured, rel=0.05)
