@@ -135,7 +135,9 @@ def test_the_run_summary_writes_summary_json_keys_in_order(tmp_path):
     done = SimulationResult("solo_robot", 3, 1.5, 0.5, poses, poses, _log(True)).run_summary()
     fluency = ["FD", "RI", "HI", "RI_total", "HI_total", "H_IDLE", "R_IDLE", "C_ACT", "F_DEL"]
     head = ["method", "seed", "success", "T", "cubes_in_box", "cubes"]
-    tail = ["conflicts", "box_conflicts", "min_separation", "sim_time", "wall_time"]
+    safety = ["safety_violations", "unbraked_violations", "min_surface_separation"]
+    safety += ["min_moving_separation", "slowed_share", "stopped_share"]
+    tail = ["conflicts", "box_conflicts", "min_separation", *safety, "sim_time", "wall_time"]
     keys = head + fluency + ["robot_cycles", "human_cycles"] + tail + ["real_time_factor"]
     assert list(done.to_dict()) == keys + ["phases"]
     assert done.to_dict()["real_time_factor"] == 3.0 and done.to_dict()["T"] == 1.0
