@@ -44,6 +44,7 @@ ACTIVATIONS = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh, "silu": torch.nn.Si
 OUTPUT_STD_FLOOR = 1e-3  # m: the smallest output spread used for normalisation
 
 
+
 class ReachSurrogateNet(torch.nn.Module):
     """MLP ``7 -> 32 -> 64 -> 270`` with input and output normalisation buffers.
 
