@@ -12,6 +12,7 @@ from scripts import run_hrc
 
 from diagrams import dataset, methods, statistics, table
 from diagrams import experiment as ex
+from diagrams.collaboration import scenario_sha256
 from diagrams.figures import plot_phase_diagram
 from diagrams.scenario import Hold, ScenarioError, SoloRobot, load_scenario
 
@@ -73,6 +74,8 @@ def test_experiment_writes_the_table_and_the_figure_with_every_method(experiment
         for i in range(RUNS):
             summary = json.loads(ex.run_path(out, method, i).read_text())
             assert (summary["run"], summary["seed"], summary["method"]) == (i, i, method)
+            run_scenario = ex.run_scenario(load_scenario(SCENARIO), method, i)
+            assert summary["scenario_sha256"] == scenario_sha256(run_scenario)
             assert summary["cubes_in_box"] == 4
     text = (out / "table1.md").read_text()
     for method in METHODS:
@@ -139,8 +142,10 @@ def test_an_exception_becomes_a_failed_summary_with_its_traceback():
     assert (summary["success"], summary["run"], summary["seed"]) == (False, 3, 3)
     assert summary["error"] and "ScenarioError" in summary["failure"]
     assert list(summary) == ["method", "seed", "success", "T", "failure", "error", "run"] + [
-        "layout_seed"
+        "layout_seed",
+        "scenario_sha256",  # the run's own scenario, so a resume knows what the run was made for
     ]
+    assert summary["scenario_sha256"] == scenario_sha256(ex.run_scenario(scenario, "solo_robot", 3))
     assert "robot.tcp_speed" in result.traceback and "Traceback" in result.traceback
 
 
