@@ -217,4 +217,6 @@ def separation_parameters(scenario) -> SeparationParameters:
         slowdown_band=safety.slowdown_band,
         stop_category=safety.stop_category,
         assumed_approach_speed=safety.assumed_approach_speed,
+        acceleration_horizon=safety.acceleration_horizon,
+        presumed_acceleration=safety.presumed_acceleration,
     )

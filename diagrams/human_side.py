@@ -266,14 +266,17 @@ def add_safety(builder, handles, scenario, controller=None):
         ]
 
     tcp = plant.GetFrameByName("tcp", handles.gripper)
+    person = geometries(handles.human)
+    arm = {plant.GetBodyByName(name, handles.human).index() for name in human_model.ARM_BODIES}
     monitor = builder.AddNamedSystem(
         "safety_monitor",
         SpeedSeparationMonitor(
-            geometries(handles.human),
+            person,
             geometries(handles.ur5e, handles.gripper),
             (tcp.body().index(), tcp.GetFixedPoseInBodyFrame().translation()),
             adapters.separation_parameters(scenario),
             period=scenario.robot.control_period,
+            limbs=[b in arm for _, b in person],
         ),
     )
     builder.Connect(

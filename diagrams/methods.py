@@ -192,7 +192,8 @@ def add_robot_controller(
 def solo_robot(
     builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment
 ) -> MethodWiring:
-    """The ``SoloRobot`` method: the robot's controller packs every cube; the human holds home."""
+    """The ``SoloRobot`` method: the robot's controller packs every cube; the human stands by in
+    its rest posture."""
     plant = handles.plant
     robot = scenario.robot
     cube_port = cube_poses_port(builder, handles)
@@ -214,7 +215,8 @@ def solo_robot(
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
     perception = human_side.add_perception(builder, handles, scenario, None, cube_port)
     human_side.add_safety(builder, handles, scenario, controller)
-    _hold_posture(builder, plant, handles.human, scenario.human.home_posture)
+    # The person stands by with its arm at its side, clear of the table.
+    _hold_posture(builder, plant, handles.human, scenario.human.rest_posture)
     release = builder.AddSystem(ConstantVectorSource([-1.0]))
     builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("human"))
     statuses = {"robot": controller.GetOutputPort("status"), "human": _idle_status(builder)}

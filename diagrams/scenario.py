@@ -105,6 +105,10 @@ class HumanConfig:
     home_posture: list[float] = dc.field(
         default_factory=lambda: list(human_model.HOME_POSTURE), metadata=_shape(9)
     )
+    # The posture the person holds when it takes no part (solo_robot), 9 joint angles, rad.
+    rest_posture: list[float] = dc.field(
+        default_factory=lambda: list(human_model.REST_POSTURE), metadata=_shape(9)
+    )
     # The simulated person's task behaviour (systems/simulated_human.py), calibrated so that
     # alone it packs 16 cubes in the paper's 57 s (benchmarks/bench_solo_human.py).
     # Gaze fixates the next cube this long (s, uniform range) before the hand moves.
@@ -191,6 +195,16 @@ class SafetyConfig:
     # v_h in S_h is at least this, m/s: 0, the body part's measured approach speed (ISO/TS 15066
     # allows the monitored speed); 1.6, ISO 13855's approach speed for a person not monitored.
     assumed_approach_speed: float = 0.0
+    # s: a stop is sized for each body part's approach speed extrapolated with its measured
+    # acceleration over this time (the reaction time T_r, during which the person keeps
+    # speeding up before the robot brakes; ISO/TS 15066 eq. 1 integrates v_h over T_r + T_s,
+    # its constant-speed form assumes none), and at most ISO 13855's 2 m/s hand speed.
+    acceleration_horizon: float = 0.15
+    # m/s^2: for the arm (hand, forearm, upper arm) that acceleration is at least this, so a
+    # still hand counts as starting towards the robot (3 m/s^2 over 0.15 s: 0.45 m/s). The
+    # simulated reaches reach 10-20 m/s^2 in their first 50 ms; 3 m/s^2 is the least that kept
+    # every checked run free of violations (docs/decisions.md).
+    presumed_acceleration: float = 3.0
 
 
 @dc.dataclass
@@ -910,6 +924,7 @@ def _validate_human(scenario: Scenario, errors: list[str]) -> None:
         errors, h.choice_scale > 0, "human.choice_scale", f"must be positive, got {h.choice_scale}"
     )
     _check_posture(errors, "human.home_posture", h.home_posture, "human")
+    _check_posture(errors, "human.rest_posture", h.rest_posture, "human")
 
 
 def _validate_robot(scenario: Scenario, errors: list[str]) -> None:
@@ -960,6 +975,10 @@ def _validate_safety(safety: SafetyConfig, errors: list[str]) -> None:
         _within(errors, f"safety.{name}", getattr(safety, name), 0.0, 1.0, " m")
     _within(
         errors, "safety.assumed_approach_speed", safety.assumed_approach_speed, 0.0, 3.0, " m/s"
+    )
+    _within(errors, "safety.acceleration_horizon", safety.acceleration_horizon, 0.0, 1.0, " s")
+    _within(
+        errors, "safety.presumed_acceleration", safety.presumed_acceleration, 0.0, 50.0, " m/s^2"
     )
 
 

@@ -135,6 +135,16 @@ MASS_FRACTIONS = {
 #: base (0.250, 0.201, 1.026)).
 HOME_POSTURE = (0.045, -0.016, -0.529, 0.159, 0.042, 1.627, 1.27, 0.008, -0.026)
 
+#: The arm's bodies: upper arm, forearm and hand (the palm link holds the hand's geometry).
+ARM_BODIES = ("upper_arm", "forearm", "palm")
+
+#: Resting posture (rad, order of HUMAN_JOINTS) of a person not taking part: trunk upright, the
+#: left arm hanging at the side, slightly out from the hip, elbow a little bent; the hand frame
+#: at about (0.03, 0.28, 0.74) m in the base frame for the default height, below the table top
+#: (0.90 m) and behind its near edge (0.15 m in front of the base), so nothing on the table is
+#: within reach of the robot's tool near it.
+REST_POSTURE = (0.0, 0.0, 0.0, 0.1, 0.0, 0.1, 0.0, 0.0, 0.0)
+
 #: Secondary-task posture for the generator's nullspace pull and the IK's posture cost: the hand
 #: in front of the left hip, about 0.12 m above the table (the posture the surrogate's data were
 #: generated with, so it stays fixed whatever the home).

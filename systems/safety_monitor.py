@@ -17,38 +17,45 @@ the robot's position error. The scenario's ``safety`` section gives the values a
 sources; :func:`protective_distance` is the formula.
 
 Separation is between surfaces: every tick the monitor asks SceneGraph (``query_object``) for
-the signed distance and witness points of each chosen (person geometry, robot geometry) pair:
-the person's hand, forearm, upper arm, torso and head against the robot's links and gripper.
-Each person geometry gets its own ``v_h``: the velocity of its witness point (from its body's
-spatial velocity) along the direction to the nearest robot point, 0 when it moves away, and at
-least ``assumed_approach_speed`` (ISO 13855's 1.6 m/s where the speed is not measured; 0 by
-default: the measured speed). The
-robot's ``v_r`` is its commanded TCP speed (the ``robot_speed`` input, from the controller), or,
-where that is not connected, the TCP's measured speed (the gripper body's spatial velocity at
-the tcp). The commanded speed is the robot's own motion: a stopped robot that a hand pushes
-aside is not moving in the sense of the rule.
+the signed distance and witness points of (person geometry, robot geometry) pairs: the person's
+hand, forearm, upper arm, torso and head against the robot's links and gripper. Each pair gets
+its own ``v_h``: the velocity of the person's witness point (from its body's spatial velocity)
+along the direction between the pair's witness points, 0 when it moves away; checked pair by
+pair, so the nearest robot geometry changing does not make a body part's speed jump. Pairs
+whose bounding spheres are too far apart to matter even at the fastest approach the body part
+allows are skipped. The robot's ``v_r`` is its commanded TCP speed (the ``robot_speed`` input,
+from the controller), or, where that is not connected, the TCP's measured speed (the gripper
+body's spatial velocity at the tcp). The commanded speed is the robot's own motion: a stopped
+robot that a hand pushes aside is not moving in the sense of the rule.
+
+Violations (ISO/TS 15066, 5.5.4: S_p(t0) is the separation at which a protective stop must be
+*initiated*) are judged on the robot's current state: with no braking asked, the full S_p at
+the measured speeds; with braking asked ``e`` s ago (the speed the monitor told the robot below
+its speed since then), only what is left of that stop, :func:`protective_distance` with
+``elapsed = e``: the rest of T_r + t_b at the robot's present speed, then its braking from it.
+A violation is a tick where the robot moves (TCP faster than ``MOVING_SPEED``) and some pair is
+nearer than that (``v_h`` at least ``assumed_approach_speed``).
 
 The speed scale output is ``allowed / top_speed`` where the allowed speed is the largest TCP
-speed whose S_p, for every person geometry, fits in its separation less a slow-down band
-(``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`): a slow
-robot needs less separation, so the robot slows down as the person comes near and stops
-(scale 0) only when even a still robot's S_p does not fit. With
-``stop_category`` 1 the drives are switched off after such a stop and the robot resumes only
-once the full speed is allowed again; with 2 it resumes as soon as some speed is.
+speed whose full S_p, for every pair, fits in its separation one period ahead (less the
+closing speed times the period: the robot acts on the decision a period later) less a slow-down
+band (``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`), for
+an approach speed extrapolated with its measured acceleration (:func:`speed_bound`), so a body
+part speeding up while the stop is under way is covered. A slow robot needs less separation, so
+the robot slows down as the person comes near and stops (scale 0) only when even a still
+robot's S_p does not fit. With ``stop_category`` 1 the drives are switched off after such a stop
+and the robot resumes only once the full speed is allowed again; with 2 it resumes as soon as
+some speed is.
 
-The monitor also keeps the run's safety figures in its state (:meth:`read`): protective
-separation violations (ticks where the robot moves, TCP faster than ``MOVING_SPEED``, and some
-person geometry is nearer than its S_p at the robot's measured speed), and of those the unbraked
-ones (the previous tick had allowed the robot's speed: no slowing down was under way; the others
-are a body part speeding up towards the robot faster than the robot can brake, so its S_p grows
-past the separation while the robot decelerates), the minimum surface separation (over all
-ticks, and over the ticks the robot moves), and the shares of ticks slowed (0 < scale < 1) and
-stopped (scale 0).
+The monitor also keeps the run's safety figures in its state (:meth:`read`): the violations, and
+of those the unbraked ones (no braking asked), the minimum surface separation (over all ticks,
+and over the ticks the robot moves), and the shares of ticks slowed (0 < scale < 1) and stopped
+(scale 0).
 
 Outputs are read from the state the last periodic update wrote (one period of delay, part of the
 reaction time). The numerical core is :func:`protective_distance`, :func:`allowed_speed`,
-:func:`stopping_distance`, :func:`stopping_time` and :func:`approach_speed`; the LeafSystem
-only wraps them.
+:func:`speed_bound`, :func:`stopping_distance`, :func:`stopping_time` and
+:func:`approach_speed`; the LeafSystem only wraps them.
 
 .. pydrake_system::
     name: SpeedSeparationMonitor
@@ -79,6 +86,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 #: A TCP speed above this (m/s) counts as the robot moving.
 MOVING_SPEED = 1e-3
 
+#: ISO 13855:2010's approach speed of a hand or arm (K = 2000 mm/s, for separations up to
+#: 500 mm), m/s: the extrapolated approach speed is not raised beyond it.
+HAND_APPROACH_SPEED = 2.0
+
 
 @dc.dataclass(frozen=True)
 class SeparationParameters:
@@ -95,6 +106,8 @@ class SeparationParameters:
     slowdown_band: float = 0.05  # m
     stop_category: int = 2  # 1 or 2 (IEC 60204-1)
     assumed_approach_speed: float = 0.0  # v_h is at least this, m/s (0: the measured speed)
+    acceleration_horizon: float = 0.15  # a stop's v_h: the measured one extrapolated this long, s
+    presumed_acceleration: float = 3.0  # the extrapolation's acceleration is at least this, m/s^2
 
     def __post_init__(self):
         for field in dc.fields(self):
@@ -130,15 +143,39 @@ def stopping_distance(robot_speed: float, p: SeparationParameters) -> float:
     return v * p.braking_delay + v * v / (2.0 * p.deceleration)
 
 
-def protective_distance(hand_speed: float, robot_speed: float, p: SeparationParameters) -> float:
-    """S_p for a body part approaching at ``hand_speed`` and the robot at ``robot_speed``, m."""
+def protective_distance(
+    hand_speed: float, robot_speed: float, p: SeparationParameters, elapsed: float = 0.0
+) -> float:
+    """S_p for a body part approaching at ``hand_speed`` and the robot at ``robot_speed``, m.
+
+    ``elapsed`` is the time since the robot was asked to brake (0: no stop under way, the full
+    S_p at which a stop must be initiated). A stop under way has only the rest of its reaction
+    and braking delay ``max(T_r + t_b - elapsed, 0)`` left, during which the robot is taken to
+    keep ``robot_speed``, and then the braking from ``robot_speed`` (ISO/TS 15066 eq. 1 from the
+    robot's current state):
+
+        S_p = v_h (D + v_r / a) + v_r D + v_r^2 / (2 a) + C + Z_d + Z_r,  D = max(T_r + t_b - e, 0)
+
+    which at ``elapsed`` 0 is S_h + S_r + S_s + C + Z_d + Z_r of the module docstring."""
     v_h, v_r = max(float(hand_speed), 0.0), max(float(robot_speed), 0.0)
-    return (
-        v_h * (p.reaction_time + stopping_time(v_r, p))
-        + v_r * p.reaction_time
-        + stopping_distance(v_r, p)
-        + p.margins
-    )
+    delay = max(p.reaction_time + p.braking_delay - max(float(elapsed), 0.0), 0.0)
+    braking = v_r / p.deceleration
+    return v_h * (delay + braking) + v_r * delay + 0.5 * v_r * braking + p.margins
+
+
+def speed_bound(
+    hand_speed: float, acceleration: float, p: SeparationParameters, limb: bool = True
+) -> float:
+    """The approach speed a stop is sized for, m/s: the measured ``hand_speed`` extrapolated
+    with its measured ``acceleration`` (its positive part; for a ``limb``, at least
+    ``presumed_acceleration``, so a still hand counts as starting a reach) over
+    ``acceleration_horizon``, so a body part speeding up towards the robot is covered while the
+    stop is under way; not raised past :data:`HAND_APPROACH_SPEED` (a faster measured speed is
+    kept), and at least ``assumed_approach_speed``."""
+    v = max(float(hand_speed), 0.0)
+    floor = p.presumed_acceleration if limb else 0.0
+    rise = max(float(acceleration), floor, 0.0) * p.acceleration_horizon
+    return max(min(v + rise, max(v, HAND_APPROACH_SPEED)), p.assumed_approach_speed)
 
 
 def allowed_speed(
@@ -163,6 +200,24 @@ def allowed_speed(
     b = v_h / a + p.reaction_time + p.braking_delay + lag + p.slowdown_band / p.top_speed
     v = a * (math.sqrt(b * b + 2.0 * room / a) - b)
     return min(v, p.top_speed)
+
+
+def _speed_bound_array(v, rate, limb, p: SeparationParameters) -> np.ndarray:
+    """:func:`speed_bound` over arrays (``limb`` boolean), for the pruning bounds."""
+    v = np.maximum(v, 0.0)
+    rise = np.maximum(np.maximum(rate, np.where(limb, p.presumed_acceleration, 0.0)), 0.0)
+    bound = np.minimum(v + rise * p.acceleration_horizon, np.maximum(v, HAND_APPROACH_SPEED))
+    return np.maximum(bound, p.assumed_approach_speed)
+
+
+def _allowed_speed_array(separation, hand_speed, p: SeparationParameters) -> np.ndarray:
+    """:func:`allowed_speed` (no lag) over arrays, for the pruning bounds."""
+    v_h = np.maximum(hand_speed, 0.0)
+    room = separation - v_h * (p.reaction_time + p.braking_delay) - p.margins
+    a = p.deceleration
+    b = v_h / a + p.reaction_time + p.braking_delay + p.slowdown_band / p.top_speed
+    v = a * (np.sqrt(b * b + 2.0 * np.maximum(room, 0.0) / a) - b)
+    return np.where(room > 0.0, np.minimum(v, p.top_speed), 0.0)
 
 
 def approach_speed(velocity: np.ndarray, direction: np.ndarray) -> float:
@@ -206,10 +261,11 @@ class SafetyLog:
     ticks: int
 
 
-# State layout.
+# State layout; then each (person, robot) geometry pair's approach speed at the last tick (NaN:
+# not evaluated), person-major.
 (_SCALE, _SEPARATION, _PROTECTIVE, _LATCHED, _TICKS, _VIOLATIONS, _MIN_SEPARATION, _SLOWED,
- _STOPPED, _UNBRAKED, _MIN_MOVING) = range(11)  # fmt: skip
-_SIZE = 11
+ _STOPPED, _UNBRAKED, _MIN_MOVING, _BRAKE_SINCE) = range(12)  # fmt: skip
+_SIZE = 12
 
 
 class SpeedSeparationMonitor(LeafSystem):
@@ -221,6 +277,8 @@ class SpeedSeparationMonitor(LeafSystem):
         tcp: (body index, the tcp's position in that body) for the robot's speed.
         params: :class:`SeparationParameters`.
         period: update period, s (the controller's).
+        limbs: per person geometry, whether it is part of an arm (the hand, forearm, upper
+            arm), whose approach gets ``presumed_acceleration`` (default: all).
     """
 
     def __init__(
@@ -230,6 +288,7 @@ class SpeedSeparationMonitor(LeafSystem):
         tcp: tuple,
         params: SeparationParameters = SeparationParameters(),  # noqa: B008 (frozen dataclass)
         period: float = 0.01,
+        limbs: Sequence[bool] | None = None,
     ):
         super().__init__()
         if not person or not robot:
@@ -237,9 +296,13 @@ class SpeedSeparationMonitor(LeafSystem):
         if not period > 0:
             raise ValueError("SpeedSeparationMonitor: the period must be positive")
         self._params = params
-        self._lag = period + params.braking_delay
+        self._period = period
         self._radius = None  # bounding radii per geometry, from the first query (shapes are fixed)
         self._person = [(g, int(b)) for g, b in person]
+        self._limbs = [True] * len(person) if limbs is None else [bool(v) for v in limbs]
+        if len(self._limbs) != len(person):
+            raise ValueError("SpeedSeparationMonitor: one limb flag per person geometry")
+        self._limbs_array = np.array(self._limbs, dtype=bool)
         self._robot = [(g, int(b)) for g, b in robot]
         self._tcp_body, self._p_BT = int(tcp[0]), np.asarray(tcp[1], dtype=float)
         self._query = self.DeclareAbstractInputPort(
@@ -252,7 +315,9 @@ class SpeedSeparationMonitor(LeafSystem):
             "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
         )
         self._commanded = self.DeclareVectorInputPort("robot_speed", 1)
-        initial = np.zeros(_SIZE)
+        initial = np.zeros(_SIZE + len(self._person) * len(self._robot))
+        initial[_SIZE:] = np.nan
+        initial[_BRAKE_SINCE] = -1.0
         initial[_SCALE] = 1.0
         initial[_SEPARATION] = np.inf
         initial[_PROTECTIVE] = protective_distance(0.0, 0.0, params)
@@ -344,26 +409,77 @@ class SpeedSeparationMonitor(LeafSystem):
     def _update(self, context, discrete_state):
         x = self._x(context).copy()
         p = self._params
+        t = context.get_time()
         poses = self._poses.Eval(context)
         velocities = self._velocities.Eval(context)
         if self._commanded.HasValue(context):
             v_r = max(float(self._commanded.Eval(context)[0]), 0.0)
         else:
             v_r = self.robot_speed(poses, velocities)
+        # The robot's current state for the violation check: a braking request under way since
+        # x[_BRAKE_SINCE] has used up that much of its reaction time and braking delay.
+        elapsed = t - x[_BRAKE_SINCE] if x[_BRAKE_SINCE] >= 0.0 else 0.0
+        query = self._query.Eval(context)
+        if self._radius is None:
+            self._bounds(query)
         allowed = p.top_speed
         separation, protective, worst = math.inf, x[_PROTECTIVE], math.inf
         violation = False
-        for (d, p_A, n), (_, body) in zip(
-            self.nearest(self._query.Eval(context)), self._person, strict=True
-        ):
-            v_h = approach_speed(_point_velocity(poses, velocities, body, p_A), n)
-            v_h = max(v_h, p.assumed_approach_speed)
-            allowed = min(allowed, allowed_speed(d, v_h, p, self._lag))
-            s_p = protective_distance(v_h, v_r, p)
+        n_robot = len(self._robot)
+        previous = x[_SIZE:].reshape(len(self._person), n_robot)
+        current = np.full_like(previous, np.nan)
+        poses_p = [query.GetPoseInWorld(g) for g, _ in self._person]
+        centres_p = np.array([X.translation() for X in poses_p])
+        centres_r = np.array([query.GetPoseInWorld(g).translation() for g, _ in self._robot])
+        gaps = np.linalg.norm(centres_p[:, None, :] - centres_r[None, :, :], axis=2)
+        lower = gaps - self._person_r[:, None] - self._robot_r[None, :]
+        # Bounds per pair from the fastest approach each person geometry allows (no point of
+        # it moves faster than its centre plus |w| r): its S_p and its allowed speed at the
+        # pair's bounding-sphere gap, a lower bound on the pair's distance.
+        v_top = np.array(
+            [
+                np.linalg.norm(_point_velocity(poses, velocities, b, c))
+                + np.linalg.norm(velocities[b].rotational()) * r
+                for (_, b), c, r in zip(self._person, centres_p, self._person_r, strict=True)
+            ]
+        )
+        s_0 = protective_distance(0.0, v_r, p, elapsed)
+        per_speed = protective_distance(1.0, v_r, p, elapsed) - s_0  # S_p is linear in v_h
+        top_sp = (s_0 + per_speed * np.maximum(v_top, p.assumed_approach_speed)).tolist()
+        rate = np.where(np.isnan(previous), 0.0, (v_top[:, None] - previous) / self._period)
+        v_fast = _speed_bound_array(v_top[:, None], rate, self._limbs_array[:, None], p)
+        top_allowed = _allowed_speed_array(lower - (v_fast + v_r) * self._period, v_fast, p)
+        top_allowed = top_allowed.ravel().tolist()
+        gap_list = lower.ravel().tolist()
+        for k in np.argsort(lower, axis=None).tolist():
+            i, j = divmod(k, n_robot)
+            gap = gap_list[k]
+            if gap >= separation and gap >= top_sp[i] and top_allowed[k] >= allowed:
+                continue  # can neither be the nearest, nor violate, nor lower the speed
+            g_person, body = self._person[i]
+            pair = query.ComputeSignedDistancePairClosestPoints(g_person, self._robot[j][0])
+            # nhat_BA_W points out of B towards A; the person's geometry is A or B.
+            if pair.id_A == g_person:
+                p_P, n = poses_p[i].multiply(pair.p_ACa), -np.asarray(pair.nhat_BA_W)
+            else:
+                p_P, n = poses_p[i].multiply(pair.p_BCb), np.asarray(pair.nhat_BA_W)
+            d = pair.distance
             separation = min(separation, d)
+            # The body part's speed towards this robot geometry, each pair on its own, so the
+            # nearest robot geometry changing does not make the speed jump.
+            v_h = approach_speed(_point_velocity(poses, velocities, body, p_P), n)
+            s_p = protective_distance(max(v_h, p.assumed_approach_speed), v_r, p, elapsed)
             if d - s_p < worst:
                 worst, protective = d - s_p, s_p
             violation |= d < s_p
+            # The decision, for the robot's next period: S_p (full, as a new stop's) sized for
+            # the extrapolated approach speed must fit the separation one period ahead.
+            last = previous[i, j]
+            a_h = 0.0 if math.isnan(last) else (v_h - last) / self._period
+            v_b = speed_bound(v_h, a_h, p, self._limbs[i])
+            allowed = min(allowed, allowed_speed(d - (v_b + v_r) * self._period, v_b, p))
+            current[i, j] = v_h
+        x[_SIZE:] = current.ravel()
         scale = allowed / p.top_speed
         if p.stop_category == 1:  # drives off after a stop: resume only at full clearance
             if scale <= 0.0:
@@ -373,9 +489,15 @@ class SpeedSeparationMonitor(LeafSystem):
             if x[_LATCHED] > 0.5:
                 scale = 0.0
         violation = violation and v_r > MOVING_SPEED
-        # Unbraked: the speed the last tick allowed (what the robot was told) was not below the
-        # robot's, so no slowing down was under way.
-        unbraked = violation and x[_SCALE] * p.top_speed >= v_r - MOVING_SPEED
+        # Unbraked: no braking request was under way.
+        unbraked = violation and x[_BRAKE_SINCE] < 0.0
+        # A braking request starts when the speed told to the robot falls below its speed and
+        # lasts while it stays below.
+        if scale * p.top_speed < v_r - MOVING_SPEED:
+            if x[_BRAKE_SINCE] < 0.0:
+                x[_BRAKE_SINCE] = t
+        else:
+            x[_BRAKE_SINCE] = -1.0
         x[_SCALE], x[_SEPARATION], x[_PROTECTIVE] = scale, separation, protective
         x[_TICKS] += 1
         x[_VIOLATIONS] += violation

@@ -20,11 +20,13 @@ from systems.safety_monitor import (
     allowed_speed,
     approach_speed,
     protective_distance,
+    speed_bound,
     stopping_distance,
     stopping_time,
 )
 
-# T_r 0.1 s, braking after 0.02 s at 1 m/s / 0.25 s = 4 m/s^2, C + Z_d + Z_r = 0.08 m.
+# T_r 0.1 s, braking after 0.02 s at 1 m/s / 0.25 s = 4 m/s^2, C + Z_d + Z_r = 0.08 m; the
+# approach speed extrapolated over 0.15 s with the measured acceleration only.
 P = SeparationParameters(
     reaction_time=0.1,
     braking_delay=0.02,
@@ -34,6 +36,8 @@ P = SeparationParameters(
     tracking_uncertainty=0.01,
     robot_uncertainty=0.02,
     slowdown_band=0.1,
+    acceleration_horizon=0.15,
+    presumed_acceleration=0.0,
 )
 
 
@@ -48,6 +52,38 @@ def test_protective_distance_against_hand_computed_cases():
     # S_r = 0.08, S_s = 0.016 + 0.08 = 0.096.
     assert protective_distance(0.5, 0.8, P) == pytest.approx(0.16 + 0.08 + 0.096 + 0.08)
     assert protective_distance(-2.0, -1.0, P) == pytest.approx(0.08)  # moving away counts 0
+
+
+def test_protective_distance_of_a_stop_under_way_has_only_its_rest():
+    # Robot at 0.8 m/s, hand at 0.5 m/s; T_r + t_b = 0.12 s, braking 0.8 / 4 = 0.2 s.
+    # 0.05 s into the stop: 0.07 s of reaction and delay left, S_h = 0.5 (0.07 + 0.2) = 0.135,
+    # S_r = 0.8 * 0.07 = 0.056, S_s = 0.64 / 8 = 0.08.
+    assert protective_distance(0.5, 0.8, P, elapsed=0.05) == pytest.approx(
+        0.135 + 0.056 + 0.08 + 0.08
+    )
+    # Once the reaction and delay have passed only the braking is left: S_h = 0.5 * 0.2.
+    for e in (0.12, 0.3):
+        assert protective_distance(0.5, 0.8, P, elapsed=e) == pytest.approx(0.1 + 0.08 + 0.08)
+    # No stop under way (elapsed 0) is the full S_p; a stopped robot leaves C + Z_d + Z_r plus
+    # the hand over the rest of the delay.
+    assert protective_distance(0.5, 0.8, P, elapsed=0.0) == protective_distance(0.5, 0.8, P)
+    assert protective_distance(1.0, 0.0, P, elapsed=0.1) == pytest.approx(0.02 + 0.08)
+
+
+def test_speed_bound_extrapolates_the_approach_over_the_horizon_up_to_iso_13855s_hand_speed():
+    q = dc.replace(P, acceleration_horizon=0.15)
+    assert speed_bound(0.5, 4.0, q) == pytest.approx(0.5 + 0.6)  # speeding up at 4 m/s^2
+    assert speed_bound(0.5, -4.0, q) == pytest.approx(0.5)  # slowing down: the measured speed
+    assert speed_bound(1.5, 10.0, q) == pytest.approx(2.0)  # raised to 2 m/s at most
+    assert speed_bound(2.5, 10.0, q) == pytest.approx(2.5)  # a faster measured speed is kept
+    assert speed_bound(-1.0, 0.0, q) == 0.0  # moving away
+    assert speed_bound(0.2, 0.0, dc.replace(q, assumed_approach_speed=1.6)) == 1.6
+    # A presumed 3 m/s^2 for an arm: a still hand counts as starting at 3 * 0.15 = 0.45 m/s;
+    # a measured larger acceleration wins; the trunk (no limb) gets only the measured one.
+    r = dc.replace(q, presumed_acceleration=3.0)
+    assert speed_bound(0.0, 0.0, r) == pytest.approx(0.45)
+    assert speed_bound(0.1, 6.0, r) == pytest.approx(0.1 + 0.9)
+    assert speed_bound(0.0, 0.0, r, limb=False) == 0.0
 
 
 def test_braking_model_time_and_distance():
@@ -93,7 +129,7 @@ class Spheres:
     """A person sphere (r 0.05 m) at the origin and a robot sphere (r 0.05 m) at x = 0.5 m,
     two free bodies in one SceneGraph; the monitor's updates are applied by hand."""
 
-    def __init__(self, params=P):
+    def __init__(self, params=P, limbs=None):
         builder = DiagramBuilder()
         plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
         inertia = SpatialInertia.SolidSphereWithDensity(1000.0, 0.05)
@@ -108,7 +144,11 @@ class Spheres:
         self.plant = plant
         self.monitor = builder.AddSystem(
             SpeedSeparationMonitor(
-                [self.bodies[0]], [self.bodies[1]], (self.bodies[1][1], np.zeros(3)), params
+                [self.bodies[0]],
+                [self.bodies[1]],
+                (self.bodies[1][1], np.zeros(3)),
+                params,
+                limbs=limbs,
             )
         )
         builder.Connect(scene_graph.get_query_output_port(), self.monitor.get_input_port(0))
@@ -133,6 +173,7 @@ class Spheres:
     def tick(self):
         values = self.monitor.EvalUniquePeriodicDiscreteUpdate(self.mc)
         self.mc.SetDiscreteState(values)
+        self.context.SetTime(self.context.get_time() + 0.01)  # the next tick's time
 
     def out(self, name):
         return self.monitor.GetOutputPort(name).Eval(self.mc)[0]
@@ -145,8 +186,8 @@ def test_monitor_measures_surfaces_and_slows_a_fast_robot_near_a_still_person():
     s.tick()
     assert s.out("separation") == pytest.approx(0.4)  # 0.5 between centres less two radii
     assert s.out("protective_distance") == pytest.approx(protective_distance(0.0, 1.0, P))
-    lag = 0.01 + P.braking_delay  # the monitor's period and the braking delay
-    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4, 0.0, P, lag))
+    # The decision looks one 10 ms period ahead: the robot closes 0.01 m meanwhile.
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4 - 0.01, 0.0, P))
     assert 0.0 < s.out("speed_scale") < 1.0
     log = s.monitor.read(s.mc)
     assert (log.violations, log.ticks, log.slowed_share, log.stopped_share) == (0, 1, 1.0, 0.0)
@@ -183,8 +224,7 @@ def test_category_1_resumes_only_at_full_clearance_category_2_at_once():
         s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0])  # 0.4 m: some speed allowed again
         s.tick()
         scale = s.out("speed_scale")
-        lag = 0.01 + P.braking_delay
-        assert scale == (expected if expected is not None else allowed_speed(0.4, 0.0, P, lag))
+        assert scale == (expected if expected is not None else allowed_speed(0.4, 0.0, P))
         s.place([0.0, 0.0, 0.0], [2.0, 0.0, 0.0])  # far: full speed, the latch released
         s.tick()
         assert s.out("speed_scale") == 1.0
@@ -204,3 +244,82 @@ def test_the_commanded_speed_is_the_robots_own_motion_a_pushed_robot_is_not_movi
     s.tick()
     assert s.monitor.read(s.mc).violations == 1
     assert s.out("protective_distance") == pytest.approx(protective_distance(1.0, 0.5, P))
+
+
+def test_a_stop_under_way_is_checked_against_what_is_left_of_it():
+    s = Spheres()
+    speed = s.monitor.GetInputPort("robot_speed")
+    # Robot commanded at 0.8 m/s, the person approaching at 0.5 m/s, 0.4 m apart: the full
+    # S_p, 0.5 (0.12 + 0.2) + 0.8 * 0.12 + 0.08 + 0.08 = 0.416 m, does not fit: a violation, no
+    # braking under way, and the monitor asks for a stop (even a still robot's 0.5 * 0.12 +
+    # 0.08 = 0.14 m, looked ahead by (0.5 + 0.8) 0.01 m, fits: a slower speed, not 0).
+    speed.FixValue(s.mc, [0.8])
+    s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_person=[0.5, 0, 0])
+    s.tick()
+    assert s.out("protective_distance") == pytest.approx(0.416)
+    log = s.monitor.read(s.mc)
+    assert (log.violations, log.unbraked) == (1, 1)
+    asked = s.out("speed_scale")
+    assert asked == pytest.approx(allowed_speed(0.4 - 1.3 * 0.01, 0.5, P))
+    assert asked < 0.8
+    # 0.13 s later (the reaction and delay used up) at 0.3 m/s, 0.2 m apart: what is left is
+    # S_h = 0.5 * 0.3 / 4 = 0.0375, S_s = 0.09 / 8 = 0.01125, plus 0.08: it fits, no violation
+    # (the full S_p of a new stop, 0.5 * 0.195 + 0.036 + 0.01125 + 0.08 = 0.225 m, would not).
+    s.context.SetTime(0.13)
+    speed.FixValue(s.mc, [0.3])
+    s.place([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], v_person=[0.5, 0, 0])
+    s.tick()
+    assert s.out("protective_distance") == pytest.approx(0.0375 + 0.01125 + 0.08)
+    assert s.monitor.read(s.mc).violations == 1
+    assert protective_distance(0.5, 0.3, P) > 0.2
+    # The robot slowed to what it is allowed: the request ends, the full S_p applies again.
+    speed.FixValue(s.mc, [0.0])
+    s.place([0.0, 0.0, 0.0], [2.0, 0.0, 0.0])
+    s.tick()
+    speed.FixValue(s.mc, [0.3])
+    s.place([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], v_person=[0.5, 0, 0])
+    s.tick()
+    assert s.out("protective_distance") == pytest.approx(protective_distance(0.5, 0.3, P))
+    log = s.monitor.read(s.mc)
+    assert (log.violations, log.unbraked) == (2, 2)
+
+
+def test_a_hand_speeding_up_is_met_with_its_extrapolated_speed():
+    s = Spheres()
+    s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
+    s.place([0.0, 0.0, 0.0], [0.6, 0.0, 0.0], v_person=[0.5, 0, 0])
+    s.tick()  # 0.5 m apart, no earlier speed: the measured 0.5 m/s
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.5 - 0.005, 0.5, P))
+    s.place([0.0, 0.0, 0.0], [0.6, 0.0, 0.0], v_person=[0.54, 0, 0])
+    s.tick()  # 4 m/s^2 over 0.15 s: sized for 0.54 + 0.6 = 1.14 m/s
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.5 - 0.0114, 1.14, P))
+    assert s.out("speed_scale") < allowed_speed(0.5 - 0.0054, 0.54, P)
+
+
+def test_a_still_arm_is_presumed_to_start_a_trunk_is_not():
+    q = dc.replace(P, presumed_acceleration=3.0)  # a still arm: sized for 0.45 m/s
+    for limbs, v_b in [([True], 0.45), ([False], 0.0)]:
+        s = Spheres(q, limbs)
+        s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
+        s.place([0.0, 0.0, 0.0], [0.35, 0.0, 0.0])  # 0.25 m apart, both still
+        s.tick()
+        assert s.out("speed_scale") == pytest.approx(allowed_speed(0.25 - v_b * 0.01, v_b, q))
+        # The violation check takes the measured speed (0): the still robot's 0.08 m.
+        assert s.out("protective_distance") == pytest.approx(0.08)
+    with pytest.raises(ValueError, match="one limb flag per person geometry"):
+        Spheres(q, [True, False])
+
+
+def test_the_pruning_bounds_over_arrays_equal_the_scalar_rule():
+    from systems.safety_monitor import _allowed_speed_array, _speed_bound_array
+
+    rng = np.random.default_rng(0)
+    q = dc.replace(P, presumed_acceleration=3.0, assumed_approach_speed=0.1)
+    v, rate = rng.uniform(-0.5, 2.5, 50), rng.uniform(-20.0, 20.0, 50)
+    limb = rng.uniform(size=50) < 0.5
+    sep = rng.uniform(-0.1, 1.5, 50)
+    bound = _speed_bound_array(v, rate, limb, q)
+    allowed = _allowed_speed_array(sep, v, q)
+    for k in range(50):
+        assert bound[k] == pytest.approx(speed_bound(v[k], rate[k], q, bool(limb[k])))
+        assert allowed[k] == pytest.approx(allowed_speed(sep[k], v[k], q))

@@ -32,6 +32,9 @@ def test_monitor_sees_the_whole_body_and_its_pruned_minima_are_scene_graphs():
         f"human::{n}" for n in ("chest", "forearm", "hand", "head", "neck", "pelvis", "upper_arm")
     ]
     assert len(monitor._robot) == 14  # the UR5e's 9 link pieces and the gripper's 5
+    pairs = zip(monitor._person, monitor._limbs, strict=True)
+    limbs = sorted(inspector.GetName(g) for (g, _), a in pairs if a)
+    assert limbs == ["human::forearm", "human::hand", "human::upper_arm"]
     plant = built.plant
     pc = plant.GetMyContextFromRoot(context)
     rng = np.random.default_rng(3)
@@ -46,3 +49,11 @@ def test_monitor_sees_the_whole_body_and_its_pruned_minima_are_scene_graphs():
             )
             assert d == pytest.approx(brute, abs=1e-12)
             assert np.linalg.norm(n) == pytest.approx(1.0)
+        # The update's own pruned loop over the pairs finds the same minimum.
+        everything = min(
+            query.ComputeSignedDistancePairClosestPoints(g, r).distance
+            for g, _ in monitor._person
+            for r, _ in monitor._robot
+        )
+        state = monitor.EvalUniquePeriodicDiscreteUpdate(mc).get_vector(0).value()
+        assert state[1] == pytest.approx(everything, abs=1e-12)  # the separation
