@@ -108,7 +108,10 @@ def test_scenario_settings_reach_the_systems():
         ("safety.braking_time=0.0", "safety.braking_time: must be in (0, 5] s"),
         ("safety.intrusion=-0.01", "safety.intrusion: must be in [0.0, 1.0] m"),
         ("safety.assumed_approach_speed=4", "safety.assumed_approach_speed: must be in"),
-        ("safety.acceleration_horizon=-0.1", "safety.acceleration_horizon: must be in [0.0, 1.0] s"),
+        (
+            "safety.acceleration_horizon=-0.1",
+            "safety.acceleration_horizon: must be in [0.0, 1.0] s",
+        ),
         ("safety.presumed_acceleration=60", "safety.presumed_acceleration: must be in [0.0, 50.0]"),
         ("human.rest_posture=[0,0,0,0,0,0,0,0]", "human.rest_posture"),
         ("human.rest_posture=[0,0,0,0,0,9,0,0,0]", "human.rest_posture"),
