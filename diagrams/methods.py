@@ -268,7 +268,7 @@ def collaborate(
     )
     perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
     segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
-    human_side.add_safety(builder, handles, scenario, controller)
+    monitor = human_side.add_safety(builder, handles, scenario, controller)
     supervisor = builder.AddNamedSystem(
         "anticipation_supervisor",
         AnticipationSupervisor(
@@ -292,6 +292,8 @@ def collaborate(
     builder.Connect(perception.object_confidence, supervisor.GetInputPort("object_confidence"))
     builder.Connect(perception.hand_position, supervisor.GetInputPort("hand_position"))
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
+    # A robot held at the safety stop by a resting hand gives its cube up (the yield).
+    builder.Connect(monitor.GetOutputPort("speed_scale"), supervisor.GetInputPort("speed_scale"))
     builder.Connect(
         supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
     )

@@ -43,6 +43,12 @@ cube rises above ``likely_threshold`` before the robot's grasp has closed, it se
 and chooses again once the robot is back home (before a human reach the probabilities are only
 the prior, which the choice has already accounted for).
 
+**Yield.** A hand resting by the robot's cube can hold the robot at the safety monitor's stop
+(``speed_scale`` 0, :mod:`systems.safety_monitor`) for good while the person waits for it. When
+the robot has been stopped for ``yield_after`` s on end before its grasp has closed (in
+``reach`` or ``place``), the supervisor sends ``ABORT`` and chooses again once the robot is back
+home; after ``max_attempts`` commands a cube is left to the person.
+
 **Handshake** (as :class:`~systems.solo_robot_supervisor.SoloRobotSupervisor`): a command is
 accepted when the robot's status names its cube and is not done; the cycle is over when the
 robot is done again; then the supervisor sends ``NONE`` for at least one period before it
@@ -78,6 +84,7 @@ numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates`
     - object_confidence     (N: optional, all confident)
     - hand_position         (3: the measured hand, NaN in a dropout; optional: none)
     - robot_status          (6: the agent status of systems.packing_task)
+    - speed_scale           (1: the safety monitor's; optional: never stopped)
     output_ports:
     - task_command          (2: [action, cube])
     - chosen_cube           (1: the cube of the cycle in progress, or -1)
@@ -102,7 +109,7 @@ METHODS = (TURN_TAKING, INTENT)
 W_WAIT, W_REACH, W_HOLD, W_PLACE, W_ABORT = range(5)
 MODE_NAMES = ("wait", "reach", "hold", "place", "abort")
 
-# State layout: [mode, action, cube, accepted, attempts per cube].
+# State layout: [mode, action, cube, accepted, attempts per cube (N), stopped since (-1: moving)].
 _MODE, _ACTION, _CUBE, _ACCEPTED = range(4)
 _ATTEMPTS = 4
 
@@ -128,6 +135,7 @@ class SupervisorParams:
     rest_z: float = DEFAULT_CUBE_SIZE / 2  # m: a cube's centre height resting on the table
     lift_tolerance: float = 0.02  # m above rest_z: higher is held or lifted
     min_confidence: float = 0.5  # detections below this confidence are not used
+    yield_after: float = 3.0  # s stopped by the safety monitor before the grasp: give the cube up
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -161,6 +169,7 @@ class Observation:
     in_box: np.ndarray
     hand: np.ndarray
     robot_status: np.ndarray
+    speed_scale: float = 1.0  # the safety monitor's
 
 
 def valid_probabilities(vector, cube_count: int) -> np.ndarray | None:
@@ -254,7 +263,7 @@ class SupervisorCore:
         self.params = params
 
     def initial_state(self) -> np.ndarray:
-        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n)])
+        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n), [-1.0]])
 
     @staticmethod
     def command(x: np.ndarray) -> np.ndarray:
@@ -333,12 +342,13 @@ class SupervisorCore:
         robot_phase = int(round(status[task.STATUS_PHASE]))
         held = int(round(status[task.STATUS_HELD]))
         mode, cube = int(x[_MODE]), int(x[_CUBE])
+        stopped = self._stopped_for(x, obs)
         if mode in (W_REACH, W_PLACE) and not done and int(round(status[task.STATUS_CUBE])) == cube:
             x[_ACCEPTED] = 1.0
         accepted = x[_ACCEPTED] > 0.5
         if mode == W_WAIT:
             if done:
-                start = self.choose(obs, x[_ATTEMPTS:])
+                start = self.choose(obs, x[_ATTEMPTS : _ATTEMPTS + self.n])
                 if start is not None:
                     action, cube = start
                     x[_MODE] = W_PLACE if action == task.PICK_AND_PLACE else W_REACH
@@ -354,7 +364,7 @@ class SupervisorCore:
                 accepted
                 and robot_phase in (task.REACH, task.GRASP)
                 and held != cube
-                and self.should_abort(obs, cube)
+                and (self.should_abort(obs, cube) or stopped >= self.params.yield_after - 1e-9)
             ):
                 x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
         elif mode == W_HOLD:
@@ -365,6 +375,13 @@ class SupervisorCore:
         elif mode == W_PLACE:
             if accepted and done:
                 self._end(x)
+            elif (
+                accepted
+                and robot_phase in (task.REACH, task.GRASP)
+                and held != cube
+                and stopped >= self.params.yield_after - 1e-9
+            ):
+                x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
         elif mode == W_ABORT:
             if done:
                 self._end(x)
@@ -377,6 +394,17 @@ class SupervisorCore:
     def _release_if_allowed(x: np.ndarray, obs: Observation) -> None:
         if obs.human_phase not in _BUSY_HUMAN:
             x[_MODE], x[_ACTION] = W_PLACE, task.PICK_AND_PLACE
+
+    def _stopped_for(self, x: np.ndarray, obs: Observation) -> float:
+        """How long the safety monitor has held the robot stopped, s (0: it may move); keeps
+        when the stop began in ``x``."""
+        since = _ATTEMPTS + self.n
+        if obs.speed_scale > 0.0:
+            x[since] = -1.0
+            return 0.0
+        if x[since] < 0.0:
+            x[since] = obs.t
+        return obs.t - x[since]
 
     @staticmethod
     def _end(x: np.ndarray) -> None:
@@ -416,6 +444,7 @@ class AnticipationSupervisor(LeafSystem):
         self._confidence = self.DeclareVectorInputPort("object_confidence", n)
         self._hand = self.DeclareVectorInputPort("hand_position", 3)
         self._status = self.DeclareVectorInputPort("robot_status", task.STATUS_SIZE)
+        self._scale = self.DeclareVectorInputPort("speed_scale", 1)
         self._state = self.DeclareDiscreteState(self.core.initial_state())
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
@@ -446,7 +475,7 @@ class AnticipationSupervisor(LeafSystem):
 
     def attempts(self, context) -> np.ndarray:
         """How many times each cube has been commanded."""
-        return self._x(context)[_ATTEMPTS:].copy()
+        return self._x(context)[_ATTEMPTS : _ATTEMPTS + self._n].copy()
 
     def observation(self, context) -> Observation:
         """The inputs as the core sees them."""
@@ -515,3 +544,8 @@ class _PortObservation:
     @functools.cached_property
     def robot_status(self) -> np.ndarray:
         return np.asarray(self._sys._status.Eval(self._context), dtype=float)
+
+    @functools.cached_property
+    def speed_scale(self) -> float:
+        port = self._sys._scale
+        return float(port.Eval(self._context)[0]) if port.HasValue(self._context) else 1.0

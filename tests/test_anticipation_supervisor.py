@@ -81,6 +81,7 @@ class Harness:
             "hand": "hand_position",
             "status": "robot_status",
             "confidence": "object_confidence",
+            "scale": "speed_scale",
         }
         for key, value in inputs.items():
             self.sys.GetInputPort(names[key]).FixValue(
@@ -485,3 +486,34 @@ def test_closed_loop_with_the_robot_controller_pick_wait_then_place():
     # While the human carries to the box the next cycle may begin with a reach, never a place.
     assert supervisor.attempts(sup_ctx).sum() == 2
     assert supervisor.GetOutputPort("task_command").Eval(sup_ctx)[0] == task.PICK
+
+
+@pytest.mark.parametrize(
+    ("method", "action"), [("turn_taking", task.PICK_AND_PLACE), ("intent", task.PICK)]
+)
+def test_a_robot_held_at_the_safety_stop_before_its_grasp_yields_its_cube(method, action):
+    h = Harness(method, yield_after=0.5)
+    h.set(phase=task.RETREAT, phase_start=0.0, probabilities=FLAT)
+    assert h.tick() == (action, 0)
+    h.set(status=_reaching(0))
+    # Stopped by the monitor for 0.4 s, then moving again: no yield, the clock starts anew.
+    h.set(scale=0.0)
+    assert h.tick(40) == (action, 0)
+    h.set(scale=0.3)
+    assert h.tick() == (action, 0)
+    h.set(scale=0.0)
+    assert h.tick(50) == (action, 0)  # stopped since the first of these ticks: 0.49 s
+    assert h.tick() == (task.ABORT, 0)  # 0.5 s: give c0 up
+    h.set(status=_moving(0, task.RETREAT), scale=1.0)
+    assert h.tick(3) == (task.ABORT, 0)
+    h.set(status=task.idle_status())
+    assert h.tick() == (task.NONE, -1)
+    assert h.sys.attempts(h.ctx).tolist()[0] == 1
+
+
+def test_no_yield_once_the_grasp_has_closed():
+    h = Harness("turn_taking", yield_after=0.5)
+    h.set(phase=task.RETREAT, phase_start=0.0)
+    h.tick()
+    h.set(status=_holding(0), scale=0.0)  # stopped while carrying: it carries on once free
+    assert h.tick(100) == (task.PICK_AND_PLACE, 0)
