@@ -147,6 +147,8 @@ class SupervisorParams:
             )
         if self.conflict_distance < 0 or self.hand_clearance < 0:
             raise ValueError("conflict_distance and hand_clearance must be non-negative")
+        if not self.yield_after > 0:
+            raise ValueError(f"yield_after must be positive, got {self.yield_after}")
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts must be at least 1, got {self.max_attempts}")
 

@@ -142,6 +142,8 @@ def test_bad_parameters_are_named():
         SupervisorParams(threshold=0.5, likely_threshold=0.2)
     with pytest.raises(ValueError, match="max_attempts must be at least 1"):
         SupervisorParams(max_attempts=0)
+    with pytest.raises(ValueError, match="yield_after must be positive"):
+        SupervisorParams(yield_after=0.0)
 
 
 def _observation(**kw):
