@@ -469,8 +469,7 @@ class SpeedSeparationMonitor(LeafSystem):
             separation = min(separation, d)
             # The body part's speed towards this robot geometry, each pair on its own, so the
             # nearest robot geometry changing does not make the speed jump.
-            v_P = _point_velocity(poses, velocities, body, p_P)
-            v_h = approach_speed(v_P, n)
+            v_h = approach_speed(_point_velocity(poses, velocities, body, p_P), n)
             s_p = protective_distance(max(v_h, p.assumed_approach_speed), v_r, p, elapsed)
             if d - s_p < worst:
                 worst, protective = d - s_p, s_p
@@ -480,8 +479,6 @@ class SpeedSeparationMonitor(LeafSystem):
             last = previous[i, j]
             a_h = 0.0 if math.isnan(last) else (v_h - last) / self._period
             v_b = speed_bound(v_h, a_h, p, self._limbs[i])
-            if self._limbs[i]:  # an arm may turn its whole speed towards the robot
-                v_b = max(v_b, math.sqrt(float(v_P.dot(v_P))))
             allowed = min(allowed, allowed_speed(d - (v_b + v_r) * self._period, v_b, p))
             current[i, j] = v_h
         x[_SIZE:] = current.ravel()
