@@ -41,9 +41,8 @@ speed whose full S_p, for every pair, fits in its separation one period ahead (l
 closing speed times the period: the robot acts on the decision a period later) less a slow-down
 band (``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`), for
 an approach speed extrapolated with its measured acceleration (:func:`speed_bound`), so a body
-part speeding up while the stop is under way is covered, and for the arm (``limbs``) at least
-its whole speed, which it may turn towards the robot within the reaction time. A slow robot needs less separation, so
-the robot slows down as the person comes near and stops (scale 0) only when even a still
+part speeding up while the stop is under way is covered (for the arm, ``limbs``, at least
+``presumed_acceleration``). A slow robot needs less separation, so the robot slows down as the person comes near and stops (scale 0) only when even a still
 robot's S_p does not fit. With ``stop_category`` 1 the drives are switched off after such a stop
 and the robot resumes only once the full speed is allowed again; with 2 it resumes as soon as
 some speed is.
@@ -279,8 +278,7 @@ class SpeedSeparationMonitor(LeafSystem):
         params: :class:`SeparationParameters`.
         period: update period, s (the controller's).
         limbs: per person geometry, whether it is part of an arm (the hand, forearm, upper
-            arm), whose approach gets ``presumed_acceleration`` and at least its whole speed
-            (default: all).
+            arm), whose approach gets ``presumed_acceleration`` (default: all).
     """
 
     def __init__(
