@@ -42,10 +42,13 @@ def test_intent_has_no_same_cube_conflicts_and_anticipates(runs):
     assert intent["FD"] <= turn["FD"] + 0.2
 
 
-def test_every_run_keeps_the_hand_10_cm_from_the_robot(runs):
+def test_every_run_keeps_the_protective_separation(runs):
     summaries, _ = runs
     for name, summary in summaries.items():
-        assert summary["min_separation"] >= 0.10, (name, summary["min_separation"])
+        # No tick with the robot moving nearer than S_p, whose least is C + Z_d + Z_r = 0.02 m
+        # (the person may still come nearer to a robot at rest).
+        assert summary["safety_violations"] == 0, (name, summary["safety_violations"])
+        assert summary["min_moving_separation"] >= 0.02, (name, summary)
 
 
 def test_intent_replay_with_overlays_stays_small(runs):
