@@ -44,8 +44,9 @@ and chooses again once the robot is back home (before a human reach the probabil
 the prior, which the choice has already accounted for).
 
 **Yield.** A hand resting by the robot's cube can hold the robot at the safety monitor's stop
-(``speed_scale`` 0, :mod:`systems.safety_monitor`) for good while the person waits for it. When
-the robot has been stopped for ``yield_after`` s on end before its grasp has closed (in
+(``speed_scale`` 0, :mod:`systems.safety_monitor`), or creeping towards it, for good while the
+person waits for it. When the robot's speed scale has been below :data:`YIELD_SCALE` for
+``yield_after`` s on end before its grasp has closed (in
 ``reach`` or ``place``), the supervisor sends ``ABORT`` and chooses again once the robot is back
 home; after ``max_attempts`` commands a cube is left to the person.
 
@@ -114,6 +115,10 @@ _MODE, _ACTION, _CUBE, _ACCEPTED = range(4)
 _ATTEMPTS = 4
 
 _BUSY_HUMAN = frozenset({task.GRASP, task.TRANSPORT, task.RELEASE})
+
+#: A speed scale below this counts as held at the safety stop: the robot creeping towards a
+#: still hand's protective distance never gets there.
+YIELD_SCALE = 0.05
 
 
 @dc.dataclass(frozen=True)
@@ -398,10 +403,10 @@ class SupervisorCore:
             x[_MODE], x[_ACTION] = W_PLACE, task.PICK_AND_PLACE
 
     def _stopped_for(self, x: np.ndarray, obs: Observation) -> float:
-        """How long the safety monitor has held the robot stopped, s (0: it may move); keeps
-        when the stop began in ``x``."""
+        """How long the safety monitor has held the robot stopped or creeping (its speed scale
+        below :data:`YIELD_SCALE`), s (0: it may move); keeps when that began in ``x``."""
         since = _ATTEMPTS + self.n
-        if obs.speed_scale > 0.0:
+        if obs.speed_scale >= YIELD_SCALE:
             x[since] = -1.0
             return 0.0
         if x[since] < 0.0:

@@ -503,8 +503,8 @@ def test_a_robot_held_at_the_safety_stop_before_its_grasp_yields_its_cube(method
     assert h.tick(40) == (action, 0)
     h.set(scale=0.3)
     assert h.tick() == (action, 0)
-    h.set(scale=0.0)
-    assert h.tick(50) == (action, 0)  # stopped since the first of these ticks: 0.49 s
+    h.set(scale=0.04)  # creeping counts as held
+    assert h.tick(50) == (action, 0)  # held since the first of these ticks: 0.49 s
     assert h.tick() == (task.ABORT, 0)  # 0.5 s: give c0 up
     h.set(status=_moving(0, task.RETREAT), scale=1.0)
     assert h.tick(3) == (task.ABORT, 0)
