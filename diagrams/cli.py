@@ -1,4 +1,4 @@
-"""The ``hrc`` command line: ``hrc simulate SCENARIO [...]``.
+"""The ``hrc`` command line: ``hrc simulate SCENARIO [...]``, ``hrc experiment``, ...
 
 Bad input (a missing file, an unknown field, an absurd value, an output that cannot be
 written) ends the command with exit status 2 and a one-line reason per problem on stderr, never
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.metadata
 import signal
 import sys
 import threading
@@ -20,6 +21,12 @@ from diagrams.errors import ScenarioError
 from diagrams.layout import LayoutError
 from diagrams.outputs import atomic_path, writable_file, writable_folder
 from diagrams.scenario import MAX_DURATION, SCENARIOS_DIR, load_scenario
+
+# What ``hrc --help`` says first (plain text: argparse prints it as it is).
+DESCRIPTION = (
+    "Simulate a person and a UR5e robot packing cubes into a box, the robot predicting the "
+    "person's reaching target (real-time ABC); run the experiments and the estimator's tools."
+)
 
 
 def _simulate(args) -> int:
@@ -54,12 +61,28 @@ def _simulate(args) -> int:
         bar.n = round(t, 3)
         bar.refresh()
 
+    written = {}
+
+    def finish(result):
+        """The bar ends where the run did (a task done early ends it there); summary.json is
+        written before the replay, so a failed replay keeps it."""
+        if result.sim_time < bar.total:
+            bar.total = round(result.sim_time, 3)
+            bar.n = bar.total
+            bar.refresh()
+        bar.close()
+        summary = result.run_summary()
+        summary.scenario = str(args.scenario)
+        written["summary"] = summary
+        if args.out:
+            written["path"] = summary.write(Path(args.out) / "summary.json")
+
     with contextlib.ExitStack() as stack:  # the replay appears whole, or not at all
         html = stack.enter_context(atomic_path(args.html)) if args.html else None
-        result = simulate(scenario, duration, meshcat=meshcat, html=html, progress=progress)
-        bar.close()
-    summary = result.run_summary()
-    summary.scenario = str(args.scenario)
+        result = simulate(
+            scenario, duration, meshcat=meshcat, html=html, progress=progress, before_replay=finish
+        )
+    summary = written["summary"]
     print(
         f"{summary.method}: simulated {result.sim_time:.2f} s in {result.wall_time:.2f} s "
         f"(real-time factor {result.real_time_factor:.2f})"
@@ -67,13 +90,14 @@ def _simulate(args) -> int:
     if summary.method == "hold":
         print("no task under !Hold: both agents hold home (a scene check)")
     elif result.success:
-        print(f"task done: {summary.cubes_in_box} cubes in the box, T = {summary.T:.2f} s")
+        cubes = f"{summary.cubes_in_box} cube{'s' if summary.cubes_in_box != 1 else ''}"
+        print(f"task done: {cubes} in the box, T = {summary.T:.2f} s")
     else:
         print(summary.failure)
     if args.html:
         print(f"replay: {args.html}")
     if args.out:
-        print(f"summary: {summary.write(Path(args.out) / 'summary.json')}")
+        print(f"summary: {written['path']}")
     if args.meshcat and sys.stdin.isatty():
         input("Meshcat is still serving; press Enter to quit. ")
     elif args.meshcat:
@@ -235,41 +259,96 @@ def _train_surrogate(args) -> int:
     return 0
 
 
+def _train_npe(args) -> int:
+    import dataclasses
+
+    from diagrams.train_npe import NpeTrainConfig, train_npe
+
+    _check_seed("--seed", args.seed)
+    if args.reaches < 10 or args.epochs < 1 or args.prefixes < 1:
+        raise ScenarioError("--reaches must be at least 10, --epochs and --prefixes at least 1")
+    writable_folder(args.out, "--out")
+    scenario = load_scenario(
+        args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
+    )
+    config = dataclasses.replace(
+        NpeTrainConfig(), reaches=args.reaches, prefixes=args.prefixes, epochs=args.epochs,
+        seed=args.seed,
+    )  # fmt: skip
+    t0 = time.perf_counter()
+    card = train_npe(scenario, args.out, config, log=lambda m: None if args.quiet else print(m))
+    t = card["training"]
+    print(
+        f"npe: {t['epochs_trained']:.0f} epochs, best validation loss "
+        f"{t['best_validation_loss']:.3f}, simulate {t['simulate_s']:.0f} s, train "
+        f"{t['train_s']:.0f} s ({time.perf_counter() - t0:.0f} s in all); wrote {Path(args.out)}"
+    )
+    return 0
+
+
 def _evaluate_intent(args) -> int:
     from tqdm import tqdm
 
+    from diagrams import heldout
     from diagrams import intent_evaluation as ie
 
     if args.layouts < 1 or args.workers < 1:
         raise ScenarioError("--layouts and --workers must be at least 1")
     _check_seed("--seed-offset", args.seed_offset)
+    try:
+        families = heldout.families_of(args.family)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
     writable_folder(args.out, "--out")
     scenario = load_scenario(
         args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
     )
-    config = ie.EvaluationConfig(layouts=args.layouts, seed_offset=args.seed_offset)
-    bar = tqdm(total=args.layouts, unit="layout", disable=args.quiet or None)
+    npe = args.npe
+    if npe == "auto":
+        from models import NPE_DIR
 
-    def progress(done, total):
-        bar.n = done
-        bar.refresh()
+        npe = str(NPE_DIR) if (NPE_DIR / "card.json").exists() else None
+    elif npe == "none":
+        npe = None
+    if npe is not None:
+        from systems.npe_posterior import NpeFileError, load_npe
 
-    try:
-        result = ie.evaluate_intent(scenario, config, progress, workers=args.workers)
-    finally:
-        bar.close()
+        try:
+            load_npe(npe)  # checked here: a bad folder fails before any layout
+        except NpeFileError as e:
+            raise ScenarioError(f"--npe: {e}") from None
+    config = ie.EvaluationConfig(layouts=args.layouts, seed_offset=args.seed_offset, npe=npe)
     out = Path(args.out)
-    ie.write_csv(result.rows, out / "accuracy.csv")
-    ie.plot(result, out / "accuracy.png")
-    print(ie.format_table(result))
-    for name, ok, detail in ie.checks(result):
-        print(f"[{'pass' if ok else 'FAIL'}] {name}: {detail}")
-    print(f"wrote {out / 'accuracy.csv'} and {out / 'accuracy.png'}")
+    results = []
+    for family in families:
+        bar = tqdm(total=args.layouts, unit="layout", desc=family, disable=args.quiet or None)
+
+        def progress(done, total, bar=bar):
+            bar.n = done
+            bar.refresh()
+
+        try:
+            (result,) = heldout.evaluate_families(
+                scenario, config, (family,), lambda f: progress, args.workers
+            )
+        finally:
+            bar.close()
+        results.append(result)
+        paths = heldout.write_family(result, out)
+        print(ie.format_table(result))
+        print(heldout.format_motion_table(result))
+        for name, ok, detail in ie.checks(result):
+            print(f"[{'pass' if ok else 'FAIL'}] {family}: {name}: {detail}")
+        print("wrote " + ", ".join(str(p) for p in paths))
+    if len(results) > 1:
+        heldout.write_families(results, out / "families.csv")
+        print(f"wrote {out / 'families.csv'}")
     return 0
 
 
 def _predict(args) -> int:
     from diagrams.predict import InputError, predict_files
+    from systems.npe_posterior import NpeFileError
     from systems.reach_surrogate import SurrogateCoverageError
 
     writable_file(args.out, "--out")
@@ -277,26 +356,90 @@ def _predict(args) -> int:
         args.scenario or SCENARIOS_DIR / "default.yaml", args.set, estimator=True
     )
     try:
-        n = predict_files(scenario, args.trajectory, args.objects, args.gaze, args.out)
-    except (InputError, SurrogateCoverageError) as e:
+        rows, reaches, answered = predict_files(
+            scenario, args.trajectory, args.objects, args.gaze, args.out, args.method
+        )
+    except (InputError, SurrogateCoverageError, NpeFileError) as e:
         raise ScenarioError(str(e)) from None
-    print(f"wrote {n} frames to {args.out}")
+    print(f"wrote {rows} frames ({answered} of {reaches} reaches answered) to {args.out}")
     return 0
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Each option's default after its help, unless the help already tells it or there is no
+    value to tell (a flag off, an empty list, None: those helps say what happens instead)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if "default" in text or default is None or default is False or default == []:
+            return text
+        return super()._get_help_string(action)
+
+
+def _version() -> str:
+    """The installed package's version (``pip install -e .`` records it)."""
+    try:
+        return importlib.metadata.version("hrc-intent")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown (not installed)"
+
+
+# hrc predict --help: the files it reads and every column it writes.
+_PREDICT_DESCRIPTION = """\
+Reach-target probabilities for recorded data, from the simulation's own estimator loop.
+
+Inputs (CSV with a header; world frame: origin at the centre of the table top, z up, +x from
+the person's end of the table towards the robot's; metres and seconds):
+  --trajectory  t,x,y,z[,reach]: hand positions at any rate, t strictly increasing within a
+                reach. The optional reach column tells reaches apart; each is estimated on its
+                own and must start with the hand at rest inside the start region the surrogate
+                was trained on. Each reach is resampled to the estimator's rate
+                (estimator.observation_rate_hz, 30 Hz by default) at t0 + k/rate from its first row:
+                linear between consecutive samples, never across a dropout (samples more than
+                1.5 sample periods apart, or rows with an empty or NaN value).
+  --objects     name,x,y,z: the candidate cubes (centres).
+  --gaze        t,ox,oy,oz,dx,dy,dz[,reach]: gaze rays (origin, direction) at any rate,
+                resampled onto the same frames (directions normalised); needs a reach column
+                when the trajectory has one.
+
+Output (--out), one row per observed estimator frame of every reach:
+  reach         the reach's id (only when the trajectory has a reach column)
+  t             the frame's time, s
+  status        posterior: after the reach's onset, the estimator's posterior;
+                prior: before the onset is detected, the prior mixture alone;
+                outside_coverage, no_onset, too_short, too_few_frames: the reach is not
+                answered (its start lies outside the surrogate's start region; no onset was
+                ever detected; fewer frames than the onset detector needs; too many dropouts)
+                and its probability cells are empty
+  one per cube  the probability that this cube is the target (named as in --objects)
+  none          the probability that no listed cube is the target
+The probabilities of a row sum to 1. Each reach not answered gets one warning line on stderr
+(its index, time span, lines and why, in world coordinates). Exit status 0 when any reach is
+answered; 2 with one line when none is or an input is malformed.
+"""
+
+
+class _PredictHelp(_HelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Defaults shown (where there is one), the description's layout kept."""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hrc", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser = argparse.ArgumentParser(
+        prog="hrc", description=DESCRIPTION, formatter_class=_HelpFormatter
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     # Options several commands share, declared once.
     quiet = argparse.ArgumentParser(add_help=False)
-    quiet.add_argument("--quiet", action="store_true", help="no progress bar")
+    quiet.add_argument("--quiet", action="store_true", help="no progress bar (default: shown)")
     overrides = argparse.ArgumentParser(add_help=False)
     overrides.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="override a scenario field, e.g. --set human.height=1.62",
+        help="override a scenario field, e.g. --set human.height=1.62 (repeatable; default: none)",
     )
     scenario = argparse.ArgumentParser(add_help=False, parents=[overrides])
     scenario.add_argument("--scenario", help="scenario YAML (default: scenarios/default.yaml)")
@@ -315,9 +458,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("scenario", help="scenario YAML file, e.g. scenarios/default.yaml")
     sim.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
-    sim.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat")
-    sim.add_argument("--html", help="write a self-contained Meshcat replay to this file")
-    sim.add_argument("--out", help="directory for summary.json")
+    sim.add_argument(
+        "--meshcat",
+        action="store_true",
+        help="show the run live in Meshcat at real-time speed and print its URL (default: off)",
+    )
+    sim.add_argument(
+        "--html", help="write a self-contained Meshcat replay to this file (default: none)"
+    )
+    sim.add_argument("--out", help="directory for summary.json (default: none written)")
     sim.set_defaults(func=_simulate)
     ds = sub.add_parser(
         "dataset",
@@ -342,14 +491,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="comma-separated method names (snake case of the scenario's method tags)",
     )
     exp.add_argument("--workers", type=int, default=2, help="parallel worker processes")
-    exp.add_argument("--out", default="results", help="folder for runs/, the table, the figure")
+    exp.add_argument(
+        "--out",
+        default="out/experiment",
+        help="folder for runs/, the table, the figure (the committed ones: --out results)",
+    )
     exp.set_defaults(func=_experiment)
     tr = sub.add_parser(
         "train-surrogate", help="train the reach surrogate on a dataset", parents=[quiet]
     )
     tr.add_argument("--data", default="data/reaches.npz", help="dataset .npz from hrc dataset")
     tr.add_argument("--out", default="models/surrogate", help="folder for weights and card")
-    tr.add_argument("--epochs", type=int, default=None, help="training epochs")
+    tr.add_argument(
+        "--epochs", type=int, default=None, help="training epochs (default: TrainConfig's, 400)"
+    )
     tr.add_argument("--seed", type=int, default=0, help="seed of the split and the training")
     tr.set_defaults(func=_train_surrogate)
     ev = sub.add_parser(
@@ -358,18 +513,62 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[scenario, quiet],
     )
     ev.add_argument("--layouts", type=int, default=50, help="seeded 16-cube layouts")
-    ev.add_argument("--out", default="results/intent", help="folder for accuracy.csv and .png")
+    ev.add_argument(
+        "--out",
+        default="out/intent",
+        help="folder for accuracy.csv and .png (the committed ones: --out results/intent)",
+    )
     ev.add_argument("--seed-offset", type=int, default=10_000, help="layout i uses seed offset + i")
     ev.add_argument("--workers", type=int, default=2, help="parallel worker processes")
+    ev.add_argument(
+        "--family",
+        default="person",
+        help="reach family: person (the simulated person's), via_point, second_order, or all",
+    )
+    ev.add_argument(
+        "--npe",
+        default="auto",
+        help="folder of the NPE method's weights (auto: models/npe if trained; none: no NPE)",
+    )
+    tn = sub.add_parser(
+        "train-npe",
+        help="train the neural posterior estimator (sbi NPE) on the ABC's simulator",
+        parents=[scenario, quiet],
+    )
+    tn.add_argument("--reaches", type=int, default=20_000, help="simulated reaches")
+    tn.add_argument("--prefixes", type=int, default=4, help="observed prefixes per reach")
+    tn.add_argument("--epochs", type=int, default=80, help="most training epochs")
+    tn.add_argument("--out", default="models/npe", help="folder for the weights and card")
+    tn.add_argument("--seed", type=int, default=0, help="seed of the draws and the training")
+    tn.set_defaults(func=_train_npe)
     ev.set_defaults(func=_evaluate_intent)
     pr = sub.add_parser(
-        "predict", help="reach-target probabilities for recorded data", parents=[scenario]
+        "predict",
+        help="reach-target probabilities for recorded data",
+        description=_PREDICT_DESCRIPTION,
+        formatter_class=_PredictHelp,
+        parents=[scenario],
     )
-    pr.add_argument("--trajectory", required=True, help="reach.csv: t,x,y,z[,reach] at 30 Hz")
-    pr.add_argument("--objects", required=True, help="cubes.csv: name,x,y,z")
-    pr.add_argument("--gaze", help="gaze.csv: t,ox,oy,oz,dx,dy,dz[,reach]")
-    pr.add_argument("--out", default="probs.csv", help="output CSV, one row per frame")
+    pr.add_argument("--trajectory", required=True, help="hand CSV: t,x,y,z[,reach], any rate")
+    pr.add_argument("--objects", required=True, help="cube CSV: name,x,y,z")
+    pr.add_argument("--gaze", help="gaze CSV: t,ox,oy,oz,dx,dy,dz[,reach], any rate")
+    pr.add_argument(
+        "--out", default="probs.csv", help="output CSV: reach, t, status, one column per cube, none"
+    )
+    pr.add_argument(
+        "--method",
+        choices=["abc", "npe"],
+        default="abc",
+        help="the scenario's ABC, or the trained NPE (models/npe, motion alone)",
+    )
     pr.set_defaults(func=_predict)
+    # Every command's help shows its defaults and, above its options, what it does.
+    summaries = {a.dest: a.help for a in sub._choices_actions}
+    for name, command in sub.choices.items():
+        if command.formatter_class is argparse.HelpFormatter:
+            command.formatter_class = _HelpFormatter
+        if command.description is None:
+            command.description = summaries.get(name)
     return parser
 
 

@@ -15,6 +15,7 @@ import dataclasses as dc
 import gc
 import hashlib
 import json
+import logging
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -38,7 +39,7 @@ from diagrams.scene import SceneHandles, add_attachment, add_scene, cube_poses_p
 from models import human_model, ur5e_model
 from systems.attachment import SpatialForceAttachment
 from systems.fluency_metrics import FluencyMetrics, fluency_metrics
-from systems.intent_overlay import add_intent_overlay
+from systems.intent_overlay import add_intent_overlay, with_legend
 from systems.safety_monitor import SafetyLog
 from systems.task_logger import TaskLog, TaskLogger
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
@@ -51,8 +52,16 @@ def scenario_sha256(scenario: Scenario) -> str:
 
 
 def make_meshcat() -> Meshcat:
-    """Drake's Meshcat, listening on localhost only."""
-    return Meshcat(MeshcatParams(host="localhost"))
+    """Drake's Meshcat, listening on localhost only; made without Drake's "Meshcat listening
+    for connections at ..." line (a replay alone serves nobody; ``hrc simulate --meshcat``
+    prints the URL itself)."""
+    drake_logger = logging.getLogger("drake")  # pydrake forwards its level to Drake's spdlog
+    level = drake_logger.level
+    drake_logger.setLevel(max(logging.WARNING, drake_logger.getEffectiveLevel()))
+    try:
+        return Meshcat(MeshcatParams(host="localhost"))
+    finally:
+        drake_logger.setLevel(level)
 
 
 @dc.dataclass
@@ -110,11 +119,21 @@ def add_task_logger(
     return logger
 
 
+# The default camera: above the table's -y side (the person on the left, the robot on the
+# right), looking down at about 60 degrees on the cubes the person reaches, with a narrower
+# field of view than three.js's 75 degrees, so the intent overlay's tiles read in a 1280 x 800
+# window.
+CAMERA_POSITION = (-0.25, -0.75, 1.45)
+CAMERA_TARGET = (-0.2, 0.05, 0.0)
+CAMERA_FOV_DEG = 50.0
+
+
 def configure_view(meshcat: Meshcat, scenario: Scenario) -> None:
-    """Floor grid under the person's feet, no axes triad, camera on the -y side (person left)."""
+    """Floor grid under the person's feet, no axes triad, the default camera above the table."""
     meshcat.SetTransform("/Grid", RigidTransform([0.0, 0.0, -scenario.scene.table_height]))
     meshcat.SetProperty("/Axes", "visible", False)
-    meshcat.SetCameraPose(np.array([-0.25, -1.55, 0.95]), np.array([-0.1, 0.12, 0.05]))
+    meshcat.SetCameraPose(np.array(CAMERA_POSITION), np.array(CAMERA_TARGET))
+    meshcat.SetProperty("/Cameras/default/rotated/<object>", "fov", CAMERA_FOV_DEG)
 
 
 def add_visualization(builder: DiagramBuilder, handles: SceneHandles, scenario, meshcat):
@@ -212,6 +231,7 @@ class RunSummary:
     wall_time: float = 0.0
     real_time_factor: float = 0.0
     phases: dict = dc.field(default_factory=dict)
+    waiting: dict | None = None  # per agent [[start, end], ...] of waiting (the task logger's)
     failure: str | None = None  # why the run failed (a timeout, an exception); None on success
     error: bool = False  # the run raised instead of finishing or timing out
     run: int | None = None  # the experiment's run index
@@ -253,6 +273,8 @@ class RunSummary:
                 real_time_factor=self.real_time_factor,
                 phases=self.phases,
             )
+            if self.waiting is not None:
+                out["waiting"] = self.waiting
             if self.failure is not None:
                 out["failure"] = self.failure
         for key in ("run", "layout_seed", "traceback", "scenario", "scenario_sha256"):
@@ -322,6 +344,7 @@ class SimulationResult:
             wall_time=self.wall_time,
             real_time_factor=self.real_time_factor,
             phases={} if log is None else log.phases,
+            waiting=None if log is None else log.waits,
             scenario_sha256=self.scenario_sha256,
         )
         if self.safety is not None:
@@ -356,11 +379,13 @@ def simulate(
     meshcat: Meshcat | None = None,
     html: str | Path | None = None,
     progress: Callable[[float, float], None] | None = None,
+    before_replay: Callable[[SimulationResult], None] | None = None,
 ) -> SimulationResult:
     """Runs ``scenario`` until the task is done, or for ``duration`` (default: the scenario's)
     simulated seconds, a timeout (the result says so: ``success`` False, ``T`` None).
 
-    ``html`` writes Meshcat's self-contained replay (a Meshcat is made if none is given);
+    ``html`` writes Meshcat's self-contained replay (a Meshcat is made if none is given), after
+    ``before_replay(result)`` (e.g. writing the summary, so a failed replay keeps it);
     ``progress(t, duration)`` is called about every 0.1 s of simulated time.
     """
     duration = scenario.duration if duration is None else duration
@@ -401,11 +426,7 @@ def simulate(
     finally:
         gc.unfreeze()
     wall = time.perf_counter() - start
-    if built.visualizer is not None and html is not None:
-        built.visualizer.StopRecording()
-        built.visualizer.PublishRecording()
-        Path(html).write_text(meshcat.StaticHtml())
-    return SimulationResult(
+    result = SimulationResult(
         method=methods.spec_of(scenario.supervisor.method).name,
         seed=scenario.seed,
         sim_time=context.get_time(),
@@ -416,6 +437,15 @@ def simulate(
         safety=_safety_log(built, context),
         scenario_sha256=scenario_sha256(scenario),
     )
+    if before_replay is not None:
+        before_replay(result)
+    if built.visualizer is not None and html is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+        replay = meshcat.StaticHtml()
+        # The overlay's legend goes into the replay (Meshcat draws no text).
+        Path(html).write_text(replay if built.inference is None else with_legend(replay))
+    return result
 
 
 def _safety_log(built: CollaborationDiagram, context) -> SafetyLog | None:
