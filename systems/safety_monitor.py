@@ -42,7 +42,11 @@ closing speed times the period: the robot acts on the decision a period later) l
 band (``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`), for
 an approach speed extrapolated with its measured acceleration (:func:`speed_bound`), so a body
 part speeding up while the stop is under way is covered (for the arm, ``limbs``, at least
-``presumed_acceleration``). A slow robot needs less separation, so the robot slows down as the person comes near and stops (scale 0) only when even a still
+``presumed_acceleration``). Near the robot the direction between a pair's witness points
+turns fast as a body part moves past, so its speed towards the robot can rise to its whole
+speed within the stop: for an arm nearer than the S_p of a body part at ISO 13855's hand speed
+(:data:`HAND_APPROACH_SPEED`, at the robot's speed), the stop is sized for at least the witness
+point's whole speed, extrapolated in the same way. A slow robot needs less separation, so the robot slows down as the person comes near and stops (scale 0) only when even a still
 robot's S_p does not fit. With ``stop_category`` 1 the drives are switched off after such a stop
 and the robot resumes only once the full speed is allowed again; with 2 it resumes as soon as
 some speed is.
@@ -262,7 +266,8 @@ class SafetyLog:
 
 
 # State layout; then each (person, robot) geometry pair's approach speed at the last tick (NaN:
-# not evaluated), person-major.
+# not evaluated), person-major; then the same pairs' whole speed of the person's witness point
+# (NaN: not evaluated or not an arm).
 (_SCALE, _SEPARATION, _PROTECTIVE, _LATCHED, _TICKS, _VIOLATIONS, _MIN_SEPARATION, _SLOWED,
  _STOPPED, _UNBRAKED, _MIN_MOVING, _BRAKE_SINCE) = range(12)  # fmt: skip
 _SIZE = 12
@@ -315,7 +320,7 @@ class SpeedSeparationMonitor(LeafSystem):
             "body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])
         )
         self._commanded = self.DeclareVectorInputPort("robot_speed", 1)
-        initial = np.zeros(_SIZE + len(self._person) * len(self._robot))
+        initial = np.zeros(_SIZE + 2 * len(self._person) * len(self._robot))
         initial[_SIZE:] = np.nan
         initial[_BRAKE_SINCE] = -1.0
         initial[_SCALE] = 1.0
@@ -416,6 +421,10 @@ class SpeedSeparationMonitor(LeafSystem):
             v_r = max(float(self._commanded.Eval(context)[0]), 0.0)
         else:
             v_r = self.robot_speed(poses, velocities)
+        # A robot faster than the cap the last decision told it is braking since that decision
+        # (it acts on it this period).
+        if x[_BRAKE_SINCE] < 0.0 and x[_SCALE] * p.top_speed < v_r - MOVING_SPEED:
+            x[_BRAKE_SINCE] = t - self._period
         # The robot's current state for the violation check: a braking request under way since
         # x[_BRAKE_SINCE] has used up that much of its reaction time and braking delay.
         elapsed = t - x[_BRAKE_SINCE] if x[_BRAKE_SINCE] >= 0.0 else 0.0
@@ -426,8 +435,14 @@ class SpeedSeparationMonitor(LeafSystem):
         separation, protective, worst = math.inf, x[_PROTECTIVE], math.inf
         violation = False
         n_robot = len(self._robot)
-        previous = x[_SIZE:].reshape(len(self._person), n_robot)
+        n_pairs = len(self._person) * n_robot
+        previous = x[_SIZE : _SIZE + n_pairs].reshape(len(self._person), n_robot)
+        previous_whole = x[_SIZE + n_pairs :].reshape(previous.shape)
         current = np.full_like(previous, np.nan)
+        current_whole = np.full_like(previous, np.nan)
+        # Nearer than a hand at ISO 13855's speed needs, an arm may turn its whole speed towards
+        # the robot within the stop.
+        near = protective_distance(HAND_APPROACH_SPEED, v_r, p)
         poses_p = [query.GetPoseInWorld(g) for g, _ in self._person]
         centres_p = np.array([X.translation() for X in poses_p])
         centres_r = np.array([query.GetPoseInWorld(g).translation() for g, _ in self._robot])
@@ -467,7 +482,8 @@ class SpeedSeparationMonitor(LeafSystem):
             separation = min(separation, d)
             # The body part's speed towards this robot geometry, each pair on its own, so the
             # nearest robot geometry changing does not make the speed jump.
-            v_h = approach_speed(_point_velocity(poses, velocities, body, p_P), n)
+            v_P = _point_velocity(poses, velocities, body, p_P)
+            v_h = approach_speed(v_P, n)
             s_p = protective_distance(max(v_h, p.assumed_approach_speed), v_r, p, elapsed)
             if d - s_p < worst:
                 worst, protective = d - s_p, s_p
@@ -477,9 +493,17 @@ class SpeedSeparationMonitor(LeafSystem):
             last = previous[i, j]
             a_h = 0.0 if math.isnan(last) else (v_h - last) / self._period
             v_b = speed_bound(v_h, a_h, p, self._limbs[i])
+            if self._limbs[i]:
+                whole = math.sqrt(float(v_P.dot(v_P)))
+                current_whole[i, j] = whole
+                if d < near:
+                    last = previous_whole[i, j]
+                    a_w = 0.0 if math.isnan(last) else (whole - last) / self._period
+                    v_b = max(v_b, speed_bound(whole, a_w, p))
             allowed = min(allowed, allowed_speed(d - (v_b + v_r) * self._period, v_b, p))
             current[i, j] = v_h
-        x[_SIZE:] = current.ravel()
+        x[_SIZE : _SIZE + n_pairs] = current.ravel()
+        x[_SIZE + n_pairs :] = current_whole.ravel()
         scale = allowed / p.top_speed
         if p.stop_category == 1:  # drives off after a stop: resume only at full clearance
             if scale <= 0.0:

@@ -243,7 +243,8 @@ def test_the_commanded_speed_is_the_robots_own_motion_a_pushed_robot_is_not_movi
     s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.5])  # now it is commanded to move
     s.tick()
     assert s.monitor.read(s.mc).violations == 1
-    assert s.out("protective_distance") == pytest.approx(protective_distance(1.0, 0.5, P))
+    # Faster than the stop it was told 0.01 s ago: that stop is under way.
+    assert s.out("protective_distance") == pytest.approx(protective_distance(1.0, 0.5, P, 0.01))
 
 
 def test_a_stop_under_way_is_checked_against_what_is_left_of_it():
@@ -284,6 +285,27 @@ def test_a_stop_under_way_is_checked_against_what_is_left_of_it():
     assert (log.violations, log.unbraked) == (2, 2)
 
 
+def test_a_robot_faster_than_its_last_cap_is_braking_since_that_decision():
+    s = Spheres()
+    speed = s.monitor.GetInputPort("robot_speed")
+    # At rest, the person 0.1 m away coming at 0.5 m/s: not even a still robot's S_p fits, so
+    # the monitor asks for a stop; nothing is braking (the robot is at rest).
+    speed.FixValue(s.mc, [0.0])
+    s.place([0.0, 0.0, 0.0], [0.2, 0.0, 0.0], v_person=[0.5, 0, 0])
+    s.tick()
+    assert s.out("speed_scale") == 0.0
+    # A period later the robot moves at 0.05 m/s on the cap it had before (it acts on the stop
+    # now): braking since the last decision, 0.01 s ago, so 0.11 s of the 0.12 s reaction and
+    # delay are left: 0.5 (0.11 + 0.0125) + 0.05 * 0.11 + 0.05^2 / 8 + 0.08 = 0.147 m fits the
+    # 0.15 m (a new stop's 0.153 m would not).
+    speed.FixValue(s.mc, [0.05])
+    s.place([0.0, 0.0, 0.0], [0.25, 0.0, 0.0], v_person=[0.5, 0, 0])
+    s.tick()
+    assert s.out("protective_distance") == pytest.approx(0.1470625)
+    assert protective_distance(0.5, 0.05, P) > 0.15
+    assert s.monitor.read(s.mc).violations == 0
+
+
 def test_a_hand_speeding_up_is_met_with_its_extrapolated_speed():
     s = Spheres()
     s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
@@ -308,6 +330,29 @@ def test_a_still_arm_is_presumed_to_start_a_trunk_is_not():
         assert s.out("protective_distance") == pytest.approx(0.08)
     with pytest.raises(ValueError, match="one limb flag per person geometry"):
         Spheres(q, [True, False])
+
+
+def test_near_the_robot_an_arm_moving_past_is_sized_for_its_whole_speed():
+    # Still robot: a hand at ISO 13855's 2 m/s needs 2 (0.1 + 0.02) + 0.08 = 0.32 m. The person
+    # moves past the robot (across the line between them) at 1 m/s: towards it, 0 m/s.
+    for limbs, gap, v_b in [([True], 0.25, 1.0), ([True], 0.4, 0.0), ([False], 0.25, 0.0)]:
+        s = Spheres(limbs=limbs)
+        s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
+        s.place([0.0, 0.0, 0.0], [gap + 0.1, 0.0, 0.0], v_person=[0.0, 1.0, 0.0])
+        s.tick()
+        # Inside 0.32 m an arm may turn its 1 m/s towards the robot within the stop; outside
+        # it, and for the trunk, the speed towards the robot counts.
+        assert s.out("speed_scale") == pytest.approx(allowed_speed(gap - v_b * 0.01, v_b, P))
+        assert s.out("protective_distance") == pytest.approx(0.08)  # the check: towards it
+    # Speeding up past it (1 to 1.04 m/s in 0.01 s, 4 m/s^2 over 0.15 s): 1.04 + 0.6 m/s.
+    s = Spheres()
+    s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
+    s.place([0.0, 0.0, 0.0], [0.41, 0.0, 0.0], v_person=[0.0, 1.0, 0.0])
+    s.tick()
+    s.place([0.0, 0.0, 0.0], [0.41, 0.0, 0.0], v_person=[0.0, 1.04, 0.0])
+    s.tick()
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.31 - 1.64 * 0.01, 1.64, P))
+    assert 0.0 < s.out("speed_scale") < allowed_speed(0.31 - 0.0104, 1.04, P)
 
 
 def test_the_pruning_bounds_over_arrays_equal_the_scalar_rule():
