@@ -53,7 +53,7 @@ METRICS = [
     ("F_DEL", "F-DEL (share of T)", ".3f"),
     ("conflicts", "same-cube conflicts", ".2f"),
     ("box_conflicts", "box conflicts", ".2f"),
-    ("min_separation", "min. hand-robot separation (m)", ".3f"),
+    ("min_separation", "min. hand point-link axis separation (m)", ".3f"),
     ("safety_violations", "protective-separation violations (ticks)", ".1f"),
     ("unbraked_violations", "of which unbraked (ticks)", ".1f"),
     ("min_surface_separation", "min. surface separation (m)", ".3f"),
@@ -168,17 +168,19 @@ def checks(table: dict) -> list[dict]:
     )
     conflicts = m["intent"]["conflicts_total"] if "intent" in m else math.nan
     add("zero same-cube conflicts in intent", [conflicts], conflicts == 0, f"{conflicts}")
-    lows = [v["metrics"]["min_separation"]["min"] for v in m.values()]
-    lows = [x for x in lows if math.isfinite(x)]
-    low = min(lows, default=math.nan)
-    add("hand-robot separation >= 10 cm in every run", [low], low >= 0.10, f"min {low:.3f} m")
-    worst = [v["metrics"]["safety_violations"]["max"] for v in m.values()]
-    worst = max((x for x in worst if math.isfinite(x)), default=math.nan)
+    # ISO/TS 15066 speed and separation monitoring: no tick with the robot moving nearer to
+    # the person than the protective separation distance S_p, in any run of any method.
+    # A method without a monitor (no figures) is named but not judged.
+    worst = {k: v["metrics"]["safety_violations"]["max"] for k, v in m.items()}
+    judged = [x for x in worst.values() if math.isfinite(x)]
     add(
-        "zero protective-separation violations in every run",
-        [worst],
-        worst == 0,
-        f"at most {worst:.0f} ticks in a run" if math.isfinite(worst) else "no monitor",
+        "zero protective-separation violations (ISO/TS 15066 S_p) in every run of every method",
+        judged or [math.nan],
+        all(x == 0 for x in judged),
+        ", ".join(
+            f"{k} {x:.0f}" if math.isfinite(x) else f"{k} no monitor" for k, x in worst.items()
+        )
+        + " (most ticks in a run)",
     )
     runs = sum(v["runs"] for v in m.values())
     ok = sum(v["success"] for v in m.values())
@@ -218,10 +220,16 @@ def format_table(table: dict, wall_time: float | None = None) -> str:
         cells = [label] + [c for m in methods for c in (str(table["methods"][m][field]), "")]
         lines.append("| " + " | ".join(cells) + " |")
     for label, key, stat, fmt in [
-        ("min. separation over runs (m)", "min_separation", "min", ".3f"),
+        (
+            "most protective-separation violations in a run (ticks)",
+            "safety_violations",
+            "max",
+            ".0f",
+        ),
         ("min. surface separation over runs (m)", "min_surface_separation", "min", ".3f"),
         ("the same, robot moving (m)", "min_moving_separation", "min", ".3f"),
-        ("most violations in a run (ticks)", "safety_violations", "max", ".0f"),
+        ("share of time slowed, most in a run", "slowed_share", "max", ".3f"),
+        ("share of time stopped, most in a run", "stopped_share", "max", ".3f"),
     ]:
         cells = [label]
         for m in methods:

@@ -42,11 +42,11 @@ closing speed times the period: the robot acts on the decision a period later) l
 band (``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`), for
 an approach speed extrapolated with its measured acceleration (:func:`speed_bound`), so a body
 part speeding up while the stop is under way is covered (for the arm, ``limbs``, at least
-``presumed_acceleration``). Near the robot the direction between a pair's witness points
-turns fast as a body part moves past, so its speed towards the robot can rise to its whole
-speed within the stop: for an arm nearer than the S_p of a body part at ISO 13855's hand speed
-(:data:`HAND_APPROACH_SPEED`, at the robot's speed), the stop is sized for at least the witness
-point's whole speed, extrapolated in the same way. A slow robot needs less separation, so the robot slows down as the person comes near and stops (scale 0) only when even a still
+``presumed_acceleration``). Near the robot a body part's speed towards it can rise to its
+whole speed within the stop (the part turns, or the witness points move over the surfaces as
+it moves past): for a pair nearer than the S_p of a body part at ISO 13855's hand speed
+(:data:`HAND_APPROACH_SPEED`, at the robot's speed), the stop is sized for at least the person's
+witness point's whole speed, extrapolated with its measured acceleration. A slow robot needs less separation, so the robot slows down as the person comes near and stops (scale 0) only when even a still
 robot's S_p does not fit. With ``stop_category`` 1 the drives are switched off after such a stop
 and the robot resumes only once the full speed is allowed again; with 2 it resumes as soon as
 some speed is.
@@ -267,7 +267,7 @@ class SafetyLog:
 
 # State layout; then each (person, robot) geometry pair's approach speed at the last tick (NaN:
 # not evaluated), person-major; then the same pairs' whole speed of the person's witness point
-# (NaN: not evaluated or not an arm).
+# (NaN: not evaluated).
 (_SCALE, _SEPARATION, _PROTECTIVE, _LATCHED, _TICKS, _VIOLATIONS, _MIN_SEPARATION, _SLOWED,
  _STOPPED, _UNBRAKED, _MIN_MOVING, _BRAKE_SINCE) = range(12)  # fmt: skip
 _SIZE = 12
@@ -493,13 +493,13 @@ class SpeedSeparationMonitor(LeafSystem):
             last = previous[i, j]
             a_h = 0.0 if math.isnan(last) else (v_h - last) / self._period
             v_b = speed_bound(v_h, a_h, p, self._limbs[i])
-            if self._limbs[i]:
-                whole = math.sqrt(float(v_P.dot(v_P)))
-                current_whole[i, j] = whole
-                if d < near:
-                    last = previous_whole[i, j]
-                    a_w = 0.0 if math.isnan(last) else (whole - last) / self._period
-                    v_b = max(v_b, speed_bound(whole, a_w, p))
+            whole = math.sqrt(float(v_P.dot(v_P)))
+            current_whole[i, j] = whole
+            if d < near:
+                last = previous_whole[i, j]
+                a_w = 0.0 if math.isnan(last) else (whole - last) / self._period
+                # A still arm's presumed start is in v_b already: here the measured rise.
+                v_b = max(v_b, speed_bound(whole, a_w, p, limb=False))
             allowed = min(allowed, allowed_speed(d - (v_b + v_r) * self._period, v_b, p))
             current[i, j] = v_h
         x[_SIZE : _SIZE + n_pairs] = current.ravel()

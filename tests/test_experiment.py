@@ -275,9 +275,9 @@ def _summary(run, T, FD=None, **extra):
 def test_table_of_handcrafted_summaries():
     summaries = {
         "intent": [
-            _summary(0, 30.0, -3.0, conflicts=0, min_separation=0.2),
-            _summary(1, 34.0, -2.0, conflicts=0, min_separation=0.1),
-            _summary(2, 32.0, -2.5, conflicts=0, min_separation=0.3),
+            _summary(0, 30.0, -3.0, conflicts=0, min_separation=0.2, safety_violations=0),
+            _summary(1, 34.0, -2.0, conflicts=0, min_separation=0.1, safety_violations=2),
+            _summary(2, 32.0, -2.5, conflicts=0, min_separation=0.3, safety_violations=0),
         ],
         "turn_taking": [
             _summary(0, 40.0, -1.0, conflicts=1),
@@ -302,6 +302,15 @@ def test_table_of_handcrafted_summaries():
     assert results["FD: intent < turn-taking"] == "pass"
     assert results["zero same-cube conflicts in intent"] == "pass"
     assert results["every run ends with every cube in the box"] == "FAIL"
+    # Intent's run 1 moved inside S_p for 2 ticks; turn_taking has no monitor's figures.
+    safety = "zero protective-separation violations (ISO/TS 15066 S_p) in every run of every method"
+    assert results[safety] == "FAIL"
+    details = {c["check"]: c["detail"] for c in aggregated["checks"]}
+    assert details[safety] == "intent 2, turn_taking no monitor (most ticks in a run)"
+    for run in summaries["intent"]:
+        run["safety_violations"] = 0
+    results = {c["check"]: c["result"] for c in table.aggregate(summaries)["checks"]}
+    assert results[safety] == "pass"
     assert results["T: intent < turn-taking < solo human < solo robot"] == "not run"
     text = table.format_table(aggregated, wall_time=12.5)
     assert (

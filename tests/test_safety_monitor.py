@@ -335,14 +335,19 @@ def test_a_still_arm_is_presumed_to_start_a_trunk_is_not():
 def test_near_the_robot_an_arm_moving_past_is_sized_for_its_whole_speed():
     # Still robot: a hand at ISO 13855's 2 m/s needs 2 (0.1 + 0.02) + 0.08 = 0.32 m. The person
     # moves past the robot (across the line between them) at 1 m/s: towards it, 0 m/s.
-    for limbs, gap, v_b in [([True], 0.25, 1.0), ([True], 0.4, 0.0), ([False], 0.25, 0.0)]:
-        s = Spheres(limbs=limbs)
+    q = dc.replace(P, presumed_acceleration=3.0)  # a still arm's start: 0.45 m/s towards it
+    cases = [(P, [True], 0.25, 1.0), (P, [True], 0.4, 0.0), (P, [False], 0.25, 1.0)]
+    cases += [(q, [True], 0.25, 1.0), (q, [True], 0.4, 0.45), (q, [False], 0.4, 0.0)]
+    for params, limbs, gap, v_b in cases:
+        s = Spheres(params, limbs)
         s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
         s.place([0.0, 0.0, 0.0], [gap + 0.1, 0.0, 0.0], v_person=[0.0, 1.0, 0.0])
         s.tick()
-        # Inside 0.32 m an arm may turn its 1 m/s towards the robot within the stop; outside
-        # it, and for the trunk, the speed towards the robot counts.
-        assert s.out("speed_scale") == pytest.approx(allowed_speed(gap - v_b * 0.01, v_b, P))
+        # Inside 0.32 m a body part may turn its 1 m/s towards the robot within the stop (an
+        # arm's presumed start is not added to it); outside, its speed towards the robot (for
+        # an arm at least the presumed start) counts.
+        expected = allowed_speed(gap - v_b * 0.01, v_b, params)
+        assert s.out("speed_scale") == pytest.approx(expected)
         assert s.out("protective_distance") == pytest.approx(0.08)  # the check: towards it
     # Speeding up past it (1 to 1.04 m/s in 0.01 s, 4 m/s^2 over 0.15 s): 1.04 + 0.6 m/s.
     s = Spheres()
