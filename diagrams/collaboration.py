@@ -40,6 +40,7 @@ from models import human_model, ur5e_model
 from systems.attachment import SpatialForceAttachment
 from systems.fluency_metrics import FluencyMetrics, fluency_metrics
 from systems.intent_overlay import add_intent_overlay, with_legend
+from systems.safety_monitor import SafetyLog
 from systems.task_logger import TaskLog, TaskLogger
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
 
@@ -221,6 +222,16 @@ class RunSummary:
     conflicts: int = 0
     box_conflicts: int = 0
     min_separation: float | None = None
+    # Speed and separation monitoring (systems/safety_monitor.py), None without a monitor:
+    # ticks with the robot moving nearer than S_p (and of those, the ones with no slowing down
+    # under way), the smallest surface separation (m), and the shares of ticks the robot was
+    # slowed and stopped.
+    safety_violations: int | None = None
+    unbraked_violations: int | None = None
+    min_surface_separation: float | None = None
+    min_moving_separation: float | None = None  # the same while the robot moves
+    slowed_share: float | None = None
+    stopped_share: float | None = None
     sim_time: float = 0.0
     wall_time: float = 0.0
     real_time_factor: float = 0.0
@@ -256,6 +267,12 @@ class RunSummary:
                 conflicts=self.conflicts,
                 box_conflicts=self.box_conflicts,
                 min_separation=self.min_separation,
+                safety_violations=self.safety_violations,
+                unbraked_violations=self.unbraked_violations,
+                min_surface_separation=self.min_surface_separation,
+                min_moving_separation=self.min_moving_separation,
+                slowed_share=self.slowed_share,
+                stopped_share=self.stopped_share,
                 sim_time=self.sim_time,
                 wall_time=self.wall_time,
                 real_time_factor=self.real_time_factor,
@@ -295,6 +312,7 @@ class SimulationResult:
     cube_poses_initial: np.ndarray  # (N, 7) [qw qx qy qz x y z] per cube
     cube_poses_final: np.ndarray
     log: TaskLog | None = None  # the task logger's record
+    safety: SafetyLog | None = None  # the safety monitor's figures
     scenario_sha256: str | None = None  # the simulated scenario's (:func:`scenario_sha256`)
 
     @property
@@ -334,6 +352,13 @@ class SimulationResult:
             waiting=None if log is None else log.waits,
             scenario_sha256=self.scenario_sha256,
         )
+        if self.safety is not None:
+            summary.safety_violations = self.safety.violations
+            summary.unbraked_violations = self.safety.unbraked
+            summary.min_surface_separation = self.safety.min_separation
+            summary.min_moving_separation = self.safety.min_moving_separation
+            summary.slowed_share = self.safety.slowed_share
+            summary.stopped_share = self.safety.stopped_share
         if not self.success:
             summary.failure = (
                 f"timeout: {summary.cubes_in_box} of {summary.cubes} cubes rest in the box "
@@ -416,6 +441,7 @@ def simulate(
         cube_poses_initial=initial,
         cube_poses_final=cube_poses(built, context),
         log=logger.read(logger_context),
+        safety=_safety_log(built, context),
         scenario_sha256=scenario_sha256(scenario),
     )
     if before_replay is not None:
@@ -427,3 +453,12 @@ def simulate(
         # The overlay's legend goes into the replay (Meshcat draws no text).
         Path(html).write_text(replay if built.inference is None else with_legend(replay))
     return result
+
+
+def _safety_log(built: CollaborationDiagram, context) -> SafetyLog | None:
+    """The safety monitor's figures, where the diagram has one."""
+    try:
+        monitor = built.diagram.GetSubsystemByName("safety_monitor")
+    except RuntimeError:
+        return None
+    return monitor.read(monitor.GetMyContextFromRoot(context))

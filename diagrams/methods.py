@@ -192,7 +192,8 @@ def add_robot_controller(
 def solo_robot(
     builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment
 ) -> MethodWiring:
-    """The ``SoloRobot`` method: the robot's controller packs every cube; the human holds home."""
+    """The ``SoloRobot`` method: the robot's controller packs every cube; the human stands by in
+    its rest posture."""
     plant = handles.plant
     robot = scenario.robot
     cube_port = cube_poses_port(builder, handles)
@@ -213,8 +214,9 @@ def solo_robot(
     builder.Connect(cube_port, supervisor.GetInputPort("cube_poses"))
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
     perception = human_side.add_perception(builder, handles, scenario, None, cube_port)
-    human_side.add_safety(builder, handles, scenario, controller, perception.hand_position)
-    _hold_posture(builder, plant, handles.human, scenario.human.home_posture)
+    human_side.add_safety(builder, handles, scenario, controller)
+    # The person stands by with its arm at its side, clear of the table.
+    _hold_posture(builder, plant, handles.human, scenario.human.rest_posture)
     release = builder.AddSystem(ConstantVectorSource([-1.0]))
     builder.Connect(release.get_output_port(), attachment.get_grasp_input_port("human"))
     statuses = {"robot": controller.GetOutputPort("status"), "human": _idle_status(builder)}
@@ -239,6 +241,7 @@ def solo_human(
     )
     perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
     segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
+    human_side.add_safety(builder, handles, scenario)  # the figures only: the robot holds
     statuses = {"robot": robot_status, "human": human.status}
     return MethodWiring(statuses, human=human, perception=perception, segmenter=segmenter)
 
@@ -266,7 +269,7 @@ def collaborate(
     )
     perception = human_side.add_perception(builder, handles, scenario, human.human, cube_port)
     segmenter = human_side.add_segmenter(builder, scenario, perception.hand_position)
-    human_side.add_safety(builder, handles, scenario, controller, perception.hand_position)
+    monitor = human_side.add_safety(builder, handles, scenario, controller)
     supervisor = builder.AddNamedSystem(
         "anticipation_supervisor",
         AnticipationSupervisor(
@@ -289,6 +292,8 @@ def collaborate(
     builder.Connect(perception.object_confidence, supervisor.GetInputPort("object_confidence"))
     builder.Connect(perception.hand_position, supervisor.GetInputPort("hand_position"))
     builder.Connect(controller.GetOutputPort("status"), supervisor.GetInputPort("robot_status"))
+    # A robot held at the safety stop by a resting hand gives its cube up (the yield).
+    builder.Connect(monitor.GetOutputPort("speed_scale"), supervisor.GetInputPort("speed_scale"))
     builder.Connect(
         supervisor.GetOutputPort("task_command"), controller.GetInputPort("task_command")
     )

@@ -53,7 +53,13 @@ METRICS = [
     ("F_DEL", "F-DEL (share of T)", ".3f"),
     ("conflicts", "same-cube conflicts", ".2f"),
     ("box_conflicts", "box conflicts", ".2f"),
-    ("min_separation", "min. hand-robot separation (m)", ".3f"),
+    ("min_separation", "min. hand point-link axis separation (m)", ".3f"),
+    ("safety_violations", "protective-separation violations (ticks)", ".1f"),
+    ("unbraked_violations", "of which unbraked (ticks)", ".1f"),
+    ("min_surface_separation", "min. surface separation (m)", ".3f"),
+    ("min_moving_separation", "min. surface separation, robot moving (m)", ".3f"),
+    ("slowed_share", "share of time slowed", ".3f"),
+    ("stopped_share", "share of time stopped", ".3f"),
 ]
 PAIRED = ("intent", "turn_taking")  # the paired test: first minus second, per layout
 PAIRED_KEYS = ("T", "FD")
@@ -162,10 +168,20 @@ def checks(table: dict) -> list[dict]:
     )
     conflicts = m["intent"]["conflicts_total"] if "intent" in m else math.nan
     add("zero same-cube conflicts in intent", [conflicts], conflicts == 0, f"{conflicts}")
-    lows = [v["metrics"]["min_separation"]["min"] for v in m.values()]
-    lows = [x for x in lows if math.isfinite(x)]
-    low = min(lows, default=math.nan)
-    add("hand-robot separation >= 10 cm in every run", [low], low >= 0.10, f"min {low:.3f} m")
+    # ISO/TS 15066 speed and separation monitoring: no tick with the robot moving nearer to
+    # the person than the protective separation distance S_p, in any run of any method.
+    # A method without a monitor (no figures) is named but not judged.
+    worst = {k: v["metrics"]["safety_violations"]["max"] for k, v in m.items()}
+    judged = [x for x in worst.values() if math.isfinite(x)]
+    add(
+        "zero protective-separation violations (ISO/TS 15066 S_p) in every run of every method",
+        judged or [math.nan],
+        all(x == 0 for x in judged),
+        ", ".join(
+            f"{k} {x:.0f}" if math.isfinite(x) else f"{k} no monitor" for k, x in worst.items()
+        )
+        + " (most ticks in a run)",
+    )
     runs = sum(v["runs"] for v in m.values())
     ok = sum(v["success"] for v in m.values())
     add("every run ends with every cube in the box", [runs], ok == runs, f"{ok} of {runs} runs")
@@ -203,11 +219,23 @@ def format_table(table: dict, wall_time: float | None = None) -> str:
     for label, field in [("runs", "runs"), ("success (every cube in the box)", "success")]:
         cells = [label] + [c for m in methods for c in (str(table["methods"][m][field]), "")]
         lines.append("| " + " | ".join(cells) + " |")
-    cells = ["min. separation over runs (m)"]
-    for m in methods:
-        low = table["methods"][m]["metrics"]["min_separation"]["min"]
-        cells += ["NaN" if not math.isfinite(low) else f"{low:.3f}", ""]
-    lines.append("| " + " | ".join(cells) + " |")
+    for label, key, stat, fmt in [
+        (
+            "most protective-separation violations in a run (ticks)",
+            "safety_violations",
+            "max",
+            ".0f",
+        ),
+        ("min. surface separation over runs (m)", "min_surface_separation", "min", ".3f"),
+        ("the same, robot moving (m)", "min_moving_separation", "min", ".3f"),
+        ("share of time slowed, most in a run", "slowed_share", "max", ".3f"),
+        ("share of time stopped, most in a run", "stopped_share", "max", ".3f"),
+    ]:
+        cells = [label]
+        for m in methods:
+            value = table["methods"][m]["metrics"][key][stat]
+            cells += ["NaN" if not math.isfinite(value) else f"{value:{fmt}}", ""]
+        lines.append("| " + " | ".join(cells) + " |")
     lines += [
         "",
         "Paper columns: " + "; ".join(f"{m} = {PAPER_NAMES[m]}" for m in PAPER) + ". FD, RI, HI "

@@ -4,11 +4,12 @@ scenario's settings reach the systems' parameters."""
 import inspect
 import json
 import math
+import re
 
 import pytest
 
 from diagrams import adapters
-from diagrams.scenario import Scenario, load_scenario
+from diagrams.scenario import Scenario, ScenarioError, load_scenario
 from systems import rates
 from systems.gaze_behaviour import GazeBehaviour
 from systems.gaze_tracker import TrackerParams
@@ -54,9 +55,6 @@ def test_systems_default_rates_and_periods_are_the_scenarios():
     assert s.estimator.observation_rate_hz == rates.OBSERVATION_RATE
     for cls in (GazeTracker, ObjectDetector, TorsoTracker):
         assert _default(cls, "rate") == s.estimator.observation_rate_hz
-    assert _default(SpeedSeparationMonitor, "measurement_period") == pytest.approx(
-        1.0 / s.estimator.observation_rate_hz
-    )
     assert _default(SpeedSeparationMonitor, "period") == s.robot.control_period
     assert _default(SimulatedHuman, "period") == s.robot.control_period
 
@@ -101,6 +99,36 @@ def test_scenario_settings_reach_the_systems():
     assert adapters.torso_noise(s)[1] == pytest.approx(math.radians(2.0))
     separation = adapters.separation_parameters(s)
     assert separation.reaction_time == 0.2
-    assert separation.robot_speed == 0.8  # robot_speed 0: the robot's top TCP speed
-    s.safety.robot_speed = 0.3
-    assert adapters.separation_parameters(s).robot_speed == 0.3
+    assert separation.top_speed == 0.8  # the robot's top TCP speed
+    s.safety.braking_time = 0.4
+    s.safety.stop_category = 1
+    assert adapters.separation_parameters(s).deceleration == pytest.approx(2.0)
+    assert adapters.separation_parameters(s).stop_category == 1
+    # The controller brakes with the monitor's model.
+    limits = adapters.motion_limits(s)
+    assert limits.braking_deceleration == pytest.approx(2.0)
+    assert limits.braking_delay == s.safety.braking_delay
+    s.safety.acceleration_horizon, s.safety.presumed_acceleration = 0.2, 4.0
+    separation = adapters.separation_parameters(s)
+    assert (separation.acceleration_horizon, separation.presumed_acceleration) == (0.2, 4.0)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("safety.stop_category=0", "safety.stop_category: must be 1 or 2, got 0"),
+        ("safety.braking_time=0.0", "safety.braking_time: must be in (0, 5] s"),
+        ("safety.intrusion=-0.01", "safety.intrusion: must be in [0.0, 1.0] m"),
+        ("safety.assumed_approach_speed=4", "safety.assumed_approach_speed: must be in"),
+        (
+            "safety.acceleration_horizon=-0.1",
+            "safety.acceleration_horizon: must be in [0.0, 1.0] s",
+        ),
+        ("safety.presumed_acceleration=60", "safety.presumed_acceleration: must be in [0.0, 50.0]"),
+        ("human.rest_posture=[0,0,0,0,0,0,0,0]", "human.rest_posture"),
+        ("human.rest_posture=[0,0,0,0,0,9,0,0,0]", "human.rest_posture"),
+    ],
+)
+def test_bad_safety_fields_are_named(override, message):
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        load_scenario(None, [override])
