@@ -178,6 +178,7 @@ def human_behaviour(scenario) -> HumanBehaviour:
         grasp_dwell=h.grasp_dwell,
         release_dwell=h.release_dwell,
         robot_clearance=h.robot_clearance,
+        withdraw_after=float(h.withdraw_after),
         choice_scale=h.choice_scale,
         box_zone_margin=s.box_zone_margin,
         box_zone_height=s.box_zone_height,

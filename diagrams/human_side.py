@@ -46,6 +46,14 @@ def home_hand_position(scenario) -> np.ndarray:
     return layout.human_base_pose(scenario).multiply(p_B)
 
 
+def withdraw_point(scenario) -> np.ndarray:
+    """Where the idle person draws its hand back to, world: home plus ``withdraw_offset`` in the
+    person's frame."""
+    X = layout.human_base_pose(scenario)
+    offset = X.rotation().multiply(np.asarray(scenario.human.withdraw_offset, dtype=float))
+    return home_hand_position(scenario) + offset
+
+
 def release_heights(scenario, box: packing_task.BoxRegion, behaviour: HumanBehaviour):
     """Per box slot, the lowest hand height (at most 12 cm above the drop height) the person's
     arm reaches over it, by Drake IK: a far slot is let go from higher up."""
@@ -78,6 +86,7 @@ def simulated_human_core(scenario) -> SimulatedHumanCore:
         seed=scenario.seed,
         behaviour=behaviour,
         release_heights=release_heights(scenario, box, behaviour),
+        withdraw_point=withdraw_point(scenario),
     )
 
 

@@ -157,6 +157,13 @@ class HumanConfig:
     release_dwell: float = 0.10
     # Never commit to a cube the robot's tool is this close to, m (it waits instead).
     robot_clearance: float = 0.20
+    # Idle this long, s, with nothing it may take, the person draws its hand back by
+    # withdraw_offset (m, in its own frame: x forward, z up) from home, out of the way of a
+    # robot that the safety stop would otherwise hold beside the resting hand.
+    withdraw_after: float = 1.0
+    withdraw_offset: list[float] = dc.field(
+        default_factory=lambda: [-0.12, 0.0, 0.10], metadata=_shape(3)
+    )
     # Preference for near cubes: choice weight exp(-distance / choice_scale), m.
     choice_scale: float = 0.10
 
@@ -1073,6 +1080,13 @@ def _validate_human(scenario: Scenario, errors: list[str]) -> None:
     _within(errors, "human.grasp_dwell", h.grasp_dwell, 0.0, 5.0)
     _within(errors, "human.release_dwell", h.release_dwell, 0.0, 5.0)
     _within(errors, "human.robot_clearance", h.robot_clearance, 0.0, 2.0)
+    _within(errors, "human.withdraw_after", h.withdraw_after, 0.0, 60.0)
+    _require(
+        errors,
+        all(abs(v) <= 0.3 for v in h.withdraw_offset),
+        "human.withdraw_offset",
+        f"each component must be within 0.3 m, got {h.withdraw_offset}",
+    )
     _require(
         errors, h.choice_scale > 0, "human.choice_scale", f"must be positive, got {h.choice_scale}"
     )

@@ -7,7 +7,9 @@ does (its status and tool), and is *not* the estimator's model:
   ``exp(-d / choice_scale)`` (``d`` the cube's horizontal distance from the hand's home; people
   take near cubes first), among the cubes it may take: not in the box, resting on the table, not
   held by the robot, not the robot's current reach target, and with the robot's tool farther than
-  ``robot_clearance`` (it never commits to such a cube; it waits instead).
+  ``robot_clearance`` (it never commits to such a cube; it waits instead, and after
+  ``withdraw_after`` s of waiting with nothing it may take it draws its hand back to the
+  withdraw point, out of the way of a robot the safety stop would otherwise hold beside it).
 * **Gaze and commitment.** It commits to the chosen cube and looks as
   :func:`systems.gaze_behaviour.reach_fixations` draws (the model the accuracy study uses too):
   decision glances at other cubes it may take (by its choice weights), the target fixation
@@ -99,6 +101,7 @@ class HumanBehaviour:
 
     gaze: gb.GazeBehaviour = dc.field(default_factory=gb.GazeBehaviour)
     next_lead: float = 0.0  # s before the retreat ends: gaze leaves for the next cube
+    withdraw_after: float = 1.0  # s idle with nothing to take before the hand draws back
     robot_near: float = 0.3  # m: the robot's tool this close to the target draws a glance
     grasp_dwell: float = 0.15  # s: the hand closing on the cube
     release_dwell: float = 0.10  # s: the hand opening above the box
@@ -139,6 +142,8 @@ class SimulatedHumanCore:
         behaviour: :class:`HumanBehaviour`.
         release_heights: per slot of ``box.slots`` (in that order), the lowest height the hand
             reaches over it (None: every slot at ``drop_height`` above its place).
+        withdraw_point: where the hand draws back to, world (3,), when the person has stood
+            idle ``withdraw_after`` s with nothing it may take (None: it stays at home).
     """
 
     def __init__(
@@ -150,8 +155,10 @@ class SimulatedHumanCore:
         seed: int = 0,
         behaviour: HumanBehaviour | None = None,
         release_heights=None,
+        withdraw_point=None,
     ):
         self.home = np.asarray(home_hand, dtype=float).reshape(3)
+        self.withdraw = None if withdraw_point is None else np.asarray(withdraw_point, float)
         self.box = box
         self.cube_size = float(cube_size)
         self.n = int(cube_count)
@@ -397,6 +404,9 @@ class SimulatedHumanCore:
         if mode == M_IDLE:
             ok = self.available(x, robot_status, cubes, tool)
             new = self.choose(x, ok, cubes)
+            if new is None and self.withdraw is not None and since >= b.withdraw_after - 1e-9:
+                if not np.allclose(x[_SEG + 3 : _SEG + 6], self.withdraw):  # not yet drawn back
+                    self._move(x, t, self.withdraw, carry=True)
             if new is not None:
                 self._commit(x, t, new, cubes, ok, tool)
                 self._set_mode(x, M_FIXATE, t)

@@ -314,3 +314,28 @@ def test_segmenter_for_the_scenario_sees_the_box_slots():
     slots = box.slots(scenario.scene.cube_size, 16) + [0, 0, 0.015]
     assert np.all(np.linalg.norm(slots - seg.release_point, axis=1) < seg.params.release_radius)
     np.testing.assert_allclose(seg.home, human_side.home_hand_position(scenario))
+
+
+def test_idle_with_nothing_to_take_it_draws_its_hand_back_then_reaches_from_there():
+    withdraw = HOME + np.array([-0.12, 0.0, 0.10])
+    c = SimulatedHumanCore(
+        HOME, BOX, 0.045, len(CUBES), 0, HumanBehaviour(), withdraw_point=withdraw
+    )
+    held = robot(task.GRASP, 0, held=0)  # the robot holds cube 0
+    near_tool = CUBES[1] + [0.0, 0.0, 0.05]  # and its tool is over cube 1
+    blocked = CUBES.copy()
+    blocked[2] = [*BOX.center[:2], 0.03]  # cube 2 is in the box
+    x = run_core(c, c.initial_state(), 0.0, 0.9, held, blocked, tool=near_tool)
+    np.testing.assert_allclose(c.reference(x, 0.9)[0], HOME, atol=1e-9)  # waits at home first
+    x = run_core(c, x, 0.9, 3.0, held, blocked, tool=near_tool)
+    assert c.mode(x) == M_IDLE
+    drawn_back = c.reference(x, 3.0)[0]
+    assert np.linalg.norm(drawn_back - withdraw) < 0.02  # the movement's end scatter
+    x = run_core(c, x, 3.0, 3.01, robot(), blocked, tool=FAR_TOOL)  # the robot has left
+    assert c.mode(x) == M_FIXATE and c.committed_cube(x) in (0, 1)
+    t = 3.01
+    while c.mode(x) == M_FIXATE:
+        x, t = c.step(x, t, robot(), blocked, -1, FAR_TOOL), t + 0.01
+        assert t < 6.0
+    reach, _ = c.reach_of(x)
+    np.testing.assert_allclose(reach.start, drawn_back, atol=1e-6)  # from where the hand is
