@@ -284,6 +284,7 @@ def add_safety(builder, handles, scenario, controller=None):
         SpeedSeparationMonitor(
             person,
             geometries(handles.ur5e, handles.gripper),
+            handles.scene_graph.model_inspector(),
             (tcp.body().index(), tcp.GetFixedPoseInBodyFrame().translation()),
             adapters.separation_parameters(scenario),
             period=scenario.robot.control_period,

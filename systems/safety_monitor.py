@@ -279,6 +279,8 @@ class SpeedSeparationMonitor(LeafSystem):
     Args:
         person: (geometry id, body index) of each monitored person geometry.
         robot: (geometry id, body index) of each robot geometry.
+        inspector: the SceneGraph's model inspector, for the geometries' shapes (their
+            bounding spheres prune the pairs).
         tcp: (body index, the tcp's position in that body) for the robot's speed.
         params: :class:`SeparationParameters`.
         period: update period, s (the controller's).
@@ -290,6 +292,7 @@ class SpeedSeparationMonitor(LeafSystem):
         self,
         person: Sequence,
         robot: Sequence,
+        inspector,
         tcp: tuple,
         params: SeparationParameters = SeparationParameters(),  # noqa: B008 (frozen dataclass)
         period: float = 0.01,
@@ -302,13 +305,15 @@ class SpeedSeparationMonitor(LeafSystem):
             raise ValueError("SpeedSeparationMonitor: the period must be positive")
         self._params = params
         self._period = period
-        self._radius = None  # bounding radii per geometry, from the first query (shapes are fixed)
         self._person = [(g, int(b)) for g, b in person]
         self._limbs = [True] * len(person) if limbs is None else [bool(v) for v in limbs]
         if len(self._limbs) != len(person):
             raise ValueError("SpeedSeparationMonitor: one limb flag per person geometry")
         self._limbs_array = np.array(self._limbs, dtype=bool)
         self._robot = [(g, int(b)) for g, b in robot]
+        # Bounding-sphere radii about each geometry's frame origin (the shapes never change).
+        self._person_r = np.array([bounding_radius(inspector.GetShape(g)) for g, _ in self._person])
+        self._robot_r = np.array([bounding_radius(inspector.GetShape(g)) for g, _ in self._robot])
         self._tcp_body, self._p_BT = int(tcp[0]), np.asarray(tcp[1], dtype=float)
         self._query = self.DeclareAbstractInputPort(
             "query_object", AbstractValue.Make(QueryObject())
@@ -371,27 +376,21 @@ class SpeedSeparationMonitor(LeafSystem):
         v = _point_velocity(poses, velocities, self._tcp_body, p)
         return math.sqrt(v.dot(v))
 
-    def _bounds(self, query) -> None:
-        """Each geometry's bounding-sphere radius about its frame's origin, from its shape."""
-        inspector = query.inspector()
-        self._radius = {}
-        for g, _ in self._person + self._robot:
-            self._radius[g] = bounding_radius(inspector.GetShape(g))
-        self._person_r = np.array([self._radius[g] for g, _ in self._person])
-        self._robot_r = np.array([self._radius[g] for g, _ in self._robot])
+    def _pair_bounds(self, query) -> tuple[list, np.ndarray, np.ndarray]:
+        """The person geometries' world poses and centres, and per (person, robot) pair a lower
+        bound on its signed distance: the bounding spheres' centre distance less their radii."""
+        poses_p = [query.GetPoseInWorld(g) for g, _ in self._person]
+        centres_p = np.array([X.translation() for X in poses_p])
+        centres_r = np.array([query.GetPoseInWorld(g).translation() for g, _ in self._robot])
+        gaps = np.linalg.norm(centres_p[:, None, :] - centres_r[None, :, :], axis=2)
+        return poses_p, centres_p, gaps - self._person_r[:, None] - self._robot_r[None, :]
 
     def nearest(self, query) -> list[tuple]:
         """Per person geometry: (separation, witness on the person, unit direction to the
         robot), from SceneGraph's signed distances to the robot's geometries. Bounding spheres
         order the pairs and skip those that cannot be nearer than the nearest found (their
         centre distance less the radii is a lower bound on the signed distance)."""
-        if self._radius is None:
-            self._bounds(query)
-        poses_p = [query.GetPoseInWorld(g) for g, _ in self._person]
-        centres_p = np.array([X.translation() for X in poses_p])
-        centres_r = np.array([query.GetPoseInWorld(g).translation() for g, _ in self._robot])
-        gaps = np.linalg.norm(centres_p[:, None, :] - centres_r[None, :, :], axis=2)
-        lower = gaps - self._person_r[:, None] - self._robot_r[None, :]
+        poses_p, _, lower = self._pair_bounds(query)
         out = []
         for i, (g_person, _) in enumerate(self._person):
             best = None
@@ -429,8 +428,6 @@ class SpeedSeparationMonitor(LeafSystem):
         # x[_BRAKE_SINCE] has used up that much of its reaction time and braking delay.
         elapsed = t - x[_BRAKE_SINCE] if x[_BRAKE_SINCE] >= 0.0 else 0.0
         query = self._query.Eval(context)
-        if self._radius is None:
-            self._bounds(query)
         allowed = p.top_speed
         separation, protective, worst = math.inf, x[_PROTECTIVE], math.inf
         violation = False
@@ -443,11 +440,7 @@ class SpeedSeparationMonitor(LeafSystem):
         # Nearer than a hand at ISO 13855's speed needs, an arm may turn its whole speed towards
         # the robot within the stop.
         near = protective_distance(HAND_APPROACH_SPEED, v_r, p)
-        poses_p = [query.GetPoseInWorld(g) for g, _ in self._person]
-        centres_p = np.array([X.translation() for X in poses_p])
-        centres_r = np.array([query.GetPoseInWorld(g).translation() for g, _ in self._robot])
-        gaps = np.linalg.norm(centres_p[:, None, :] - centres_r[None, :, :], axis=2)
-        lower = gaps - self._person_r[:, None] - self._robot_r[None, :]
+        poses_p, centres_p, lower = self._pair_bounds(query)
         # Bounds per pair from the fastest approach each person geometry allows (no point of
         # it moves faster than its centre plus |w| r): its S_p and its allowed speed at the
         # pair's bounding-sphere gap, a lower bound on the pair's distance.

@@ -146,6 +146,7 @@ class Spheres:
             SpeedSeparationMonitor(
                 [self.bodies[0]],
                 [self.bodies[1]],
+                scene_graph.model_inspector(),
                 (self.bodies[1][1], np.zeros(3)),
                 params,
                 limbs=limbs,
