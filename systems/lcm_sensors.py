@@ -238,8 +238,9 @@ class IntentReceiver(LeafSystem):
     ``lcm``: a ``DrakeLcm`` (the receiver subscribes to ``channel``); a reply is an
     ``lcmt_drake_signal`` of ``size`` probabilities then the streams' stale flags (the hand's
     first). Every ``period`` s, ``offset`` s after each frame (when the simulation's sensors
-    publish it, before its updates), a discrete update takes the reply to that frame, waiting up to ``timeout`` wall seconds for it (only one period while replies
-    are missing, so a dead service slows the simulation little); the output holds it: NaN
+    publish it, before its updates), a discrete update takes the reply to that frame, waiting
+    up to ``timeout`` wall seconds for it (only one period while replies are missing, so a
+    dead service slows the simulation little); the output holds it: NaN
     before the first, while replies are missing, or while the hand is stale. State:
     [frame of the held reply, missed frames in a row, probabilities...].
     """
