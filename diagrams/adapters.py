@@ -180,6 +180,8 @@ def human_behaviour(scenario) -> HumanBehaviour:
         robot_clearance=h.robot_clearance,
         withdraw_after=float(h.withdraw_after),
         choice_scale=h.choice_scale,
+        mind_change_rate=float(h.mind_change_rate),
+        mind_change_fraction=(float(h.mind_change_fraction[0]), float(h.mind_change_fraction[1])),
         box_zone_margin=s.box_zone_margin,
         box_zone_height=s.box_zone_height,
     )

@@ -221,6 +221,10 @@ class RunSummary:
     fluency: FluencyMetrics | None = None  # its T is not written: the logger's (rounded) T is
     conflicts: int = 0
     box_conflicts: int = 0
+    # The simulated person's re-targets because the robot took its cube, and its mid-reach
+    # changes of mind (systems/simulated_human.py); None without a simulated person.
+    retargets: int | None = None
+    mind_changes: int | None = None
     min_separation: float | None = None
     # Speed and separation monitoring (systems/safety_monitor.py), None without a monitor:
     # ticks with the robot moving nearer than S_p (and of those, the ones with no slowing down
@@ -266,6 +270,8 @@ class RunSummary:
                 **fluency,
                 conflicts=self.conflicts,
                 box_conflicts=self.box_conflicts,
+                retargets=self.retargets,
+                mind_changes=self.mind_changes,
                 min_separation=self.min_separation,
                 safety_violations=self.safety_violations,
                 unbraked_violations=self.unbraked_violations,
@@ -313,6 +319,8 @@ class SimulationResult:
     cube_poses_final: np.ndarray
     log: TaskLog | None = None  # the task logger's record
     safety: SafetyLog | None = None  # the safety monitor's figures
+    # The simulated person's (re-targets, mind changes), None without one.
+    human_counts: tuple[int, int] | None = None
     scenario_sha256: str | None = None  # the simulated scenario's (:func:`scenario_sha256`)
 
     @property
@@ -329,7 +337,9 @@ class SimulationResult:
         timeout); None without a log."""
         if self.log is None:
             return None
-        return fluency_metrics(self.log.phases, self.log.first_motion, self.log.finish_time)
+        return fluency_metrics(
+            self.log.phases, self.log.first_motion, self.log.finish_time, self.log.waits
+        )
 
     def run_summary(self) -> RunSummary:
         """The run's figures (a timeout: ``success`` False, ``T`` None, and why)."""
@@ -352,6 +362,8 @@ class SimulationResult:
             waiting=None if log is None else log.waits,
             scenario_sha256=self.scenario_sha256,
         )
+        if self.human_counts is not None:
+            summary.retargets, summary.mind_changes = self.human_counts
         if self.safety is not None:
             summary.safety_violations = self.safety.violations
             summary.unbraked_violations = self.safety.unbraked
@@ -442,6 +454,7 @@ def simulate(
         cube_poses_final=cube_poses(built, context),
         log=logger.read(logger_context),
         safety=_safety_log(built, context),
+        human_counts=_human_counts(built, context),
         scenario_sha256=scenario_sha256(scenario),
     )
     if before_replay is not None:
@@ -453,6 +466,14 @@ def simulate(
         # The overlay's legend goes into the replay (Meshcat draws no text).
         Path(html).write_text(replay if built.inference is None else with_legend(replay))
     return result
+
+
+def _human_counts(built: CollaborationDiagram, context) -> tuple[int, int] | None:
+    """The simulated person's (re-targets, mind changes), where the diagram has one."""
+    if built.human is None:
+        return None
+    human = built.human.human
+    return human.counts(human.GetMyContextFromRoot(context))
 
 
 def _safety_log(built: CollaborationDiagram, context) -> SafetyLog | None:

@@ -2,6 +2,11 @@
 colour-coded reach / transport / retreat blocks, waiting in its own colour, and beside them a
 table of the shown runs' phase durations (PNG and SVG).
 
+Waiting (an agent holding a cube until it may go on: the robot over the box, the person while
+the robot occupies it) lies inside a grasp or transport phase; :func:`lane_blocks` cuts it out
+of that phase, so a wait is never drawn as a grasp or release, nor hidden under one, for
+either agent.
+
 Sized for a README column: the figure is 9 in wide and every label is at least 9 pt, so shown
 at about 880 px its text stays at least 9 pt; a block's duration is written in it only where the
 label fits at that size (the table has every duration).
@@ -27,7 +32,9 @@ METHOD_NAMES = {
     "solo_human": "solo human",
     "solo_robot": "solo robot",
     "turn_taking": "turn-taking",
+    "phase_only": "phase-only",
     "intent": "intent",
+    "oracle": "oracle (upper bound)",
 }
 FIGURE_WIDTH = 9.0  # in: about a README column (880 px at 96 dpi is 9.2 in)
 FONT_SIZE = 10.0  # pt, every text of the figure (>= 9 pt at README width)
@@ -101,6 +108,28 @@ def duration_rows(best: dict[str, dict | None]) -> tuple[list[str], list[list[st
     return ["method", *header], rows
 
 
+def lane_blocks(summary: dict, agent: str) -> list[tuple[str, float, float]]:
+    """The agent's drawn blocks ``(kind, start, end)`` in time order: its non-idle phases with
+    its waiting intervals cut out, and those intervals as ``"waiting"`` (idle stays blank)."""
+    waits = sorted(
+        (float(s), float(e)) for s, e in (summary.get("waiting") or {}).get(agent, []) if e > s
+    )
+    blocks = [("waiting", s, e) for s, e in waits]
+    for name, start, end, _cube in summary.get("phases", {}).get(agent, []):
+        if name not in PHASE_COLOURS:
+            continue  # idle: blank
+        pieces = [(float(start), float(end))]
+        for ws, we in waits:
+            pieces = [
+                piece
+                for s, e in pieces
+                for piece in ((s, min(e, ws)), (max(s, we), e))
+                if piece[1] > piece[0] + 1e-9
+            ]
+        blocks += [(name, s, e) for s, e in pieces]
+    return sorted(blocks, key=lambda b: (b[1], b[2]))
+
+
 def plot_phase_diagram(summaries: dict[str, list[dict]], path) -> list[Path]:
     """The paper's Fig. 5: one row per method (its best run), human and robot lanes,
     colour-coded reach/transport/retreat blocks labelled with their durations; PNG and SVG
@@ -167,20 +196,19 @@ def _draw_phase_diagram(summaries: dict[str, list[dict]], plt):
             continue
         start, length = spans[m]
         for lane, agent in [(1, "human"), (0, "robot")]:
-            for name, s, e, _cube in summary.get("phases", {}).get(agent, []):
-                if name not in PHASE_COLOURS:
-                    continue  # idle: blank
+            for name, s, e in lane_blocks(summary, agent):
                 thin = name in ("grasp", "release")
                 height = 0.3 if thin else 0.8
                 ax.broken_barh(
                     [(s - start, e - s)],
                     (lane - height / 2, height),
-                    facecolor=PHASE_COLOURS[name],
+                    facecolor=WAITING_COLOUR if name == "waiting" else PHASE_COLOURS[name],
                     edgecolor="white",
                     linewidth=0.5,
+                    label=name,
                 )
                 label = f"{e - s:.1f}"
-                if not thin and _label_fits(ax, fig, label, e - s):
+                if name != "waiting" and not thin and _label_fits(ax, fig, label, e - s):
                     ax.text(
                         (s + e) / 2 - start,
                         lane,
@@ -190,14 +218,6 @@ def _draw_phase_diagram(summaries: dict[str, list[dict]], plt):
                         fontsize=FONT_SIZE,
                         color="white",
                     )
-            for s, e in (summary.get("waiting") or {}).get(agent, []):
-                ax.broken_barh(
-                    [(s - start, e - s)],
-                    (lane - 0.4, 0.8),
-                    facecolor=WAITING_COLOUR,
-                    edgecolor="white",
-                    linewidth=0.5,
-                )
         ax.axvline(length, color="k", lw=0.8, ls="--")
         run = summary.get("run", "?")
         title = (

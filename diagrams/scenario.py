@@ -166,6 +166,13 @@ class HumanConfig:
     )
     # Preference for near cubes: choice weight exp(-distance / choice_scale), m.
     choice_scale: float = 0.10
+    # Share of reaches in which the person changes its mind part-way (to another cube, by its
+    # choice weights), and when: a fraction of the reach's duration, uniform in [low, high] (no
+    # published figure: a parameter to sweep; 0 never).
+    mind_change_rate: float = 0.0
+    mind_change_fraction: list[float] = dc.field(
+        default_factory=lambda: [0.2, 0.8], metadata=_shape(2)
+    )
 
 
 @dc.dataclass
@@ -1089,6 +1096,14 @@ def _validate_human(scenario: Scenario, errors: list[str]) -> None:
     )
     _require(
         errors, h.choice_scale > 0, "human.choice_scale", f"must be positive, got {h.choice_scale}"
+    )
+    _within(errors, "human.mind_change_rate", h.mind_change_rate, 0.0, 1.0)
+    lo, hi = h.mind_change_fraction
+    _require(
+        errors,
+        0.0 < lo <= hi < 1.0,
+        "human.mind_change_fraction",
+        f"must be [low, high] with 0 < low <= high < 1, got {h.mind_change_fraction}",
     )
     _check_posture(errors, "human.home_posture", h.home_posture, "human")
     _check_posture(errors, "human.rest_posture", h.rest_posture, "human")

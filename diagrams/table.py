@@ -1,9 +1,11 @@
 """Table I of the paper from the runs' summaries: Markdown, JSON and CSV.
 
-:func:`aggregate` gathers, per method, the runs, the successes, the failures and every metric's
-statistics (:func:`diagrams.statistics.describe`), the paired tests of intent against
-turn-taking per layout (:func:`diagrams.statistics.paired_t`, exact
-:func:`diagrams.statistics.wilcoxon_signed_rank`) and the checks of the paper's claims;
+:func:`aggregate` gathers, per method (in :data:`METHOD_ORDER`, any subset), the runs, the
+successes, the failures and every metric's statistics (:func:`diagrams.statistics.describe`),
+the paired tests per layout (:func:`diagrams.statistics.paired_t`, exact
+:func:`diagrams.statistics.wilcoxon_signed_rank`) of intent minus turn-taking and, where those
+methods ran, intent minus phase-only and intent against the oracle (an upper bound: the
+ratio of their T), and the checks of the paper's claims and of prediction's;
 :func:`format_table` writes it as Markdown beside the paper's values; :func:`write_table` writes
 ``table1.md``, ``table1.json`` (null for NaN), ``table1.csv`` and ``table1_runs.csv``.
 
@@ -35,6 +37,9 @@ PAPER = {
     },
     "intent": {"T": (36.49, 2.78), "FD": (-2.91, 0.26), "RI": (0.62, 0.22), "HI": (0.97, 0.28)},
 }
+# The methods' column order; others follow in the order given.
+METHOD_ORDER = ("solo_human", "solo_robot", "turn_taking", "phase_only", "intent", "oracle")
+UPPER_BOUND = "oracle"  # reads the simulated person's committed cube: not a robot's method
 PAPER_NAMES = {
     "solo_human": "Solo human",
     "solo_robot": "Solo robot",
@@ -49,10 +54,17 @@ METRICS = [
     ("HI", "HI, human idle per cycle (s)", ".2f"),
     ("H_IDLE", "H-IDLE (share of T)", ".3f"),
     ("R_IDLE", "R-IDLE (share of T)", ".3f"),
+    ("RI_with_waiting", "RI, waiting as idle (s)", ".2f"),
+    ("HI_with_waiting", "HI, waiting as idle (s)", ".2f"),
+    ("H_IDLE_with_waiting", "H-IDLE, waiting as idle (share of T)", ".3f"),
+    ("R_IDLE_with_waiting", "R-IDLE, waiting as idle (share of T)", ".3f"),
     ("C_ACT", "C-ACT (share of T)", ".3f"),
     ("F_DEL", "F-DEL (share of T)", ".3f"),
     ("conflicts", "same-cube conflicts", ".2f"),
     ("box_conflicts", "box conflicts", ".2f"),
+    ("aborts", "robot aborts", ".2f"),
+    ("retargets", "person's re-targets (the robot took its cube)", ".2f"),
+    ("mind_changes", "person's mind changes mid-reach", ".2f"),
     ("min_separation", "min. hand point-link axis separation (m)", ".3f"),
     ("safety_violations", "protective-separation violations (ticks)", ".1f"),
     ("unbraked_violations", "of which unbraked (ticks)", ".1f"),
@@ -62,6 +74,7 @@ METRICS = [
     ("stopped_share", "share of time stopped", ".3f"),
 ]
 PAIRED = ("intent", "turn_taking")  # the paired test: first minus second, per layout
+PAIRED_PHASE_ONLY = ("intent", "phase_only")  # the same, against the rules without prediction
 PAIRED_KEYS = ("T", "FD")
 
 
@@ -84,10 +97,18 @@ def succeeded(summary: dict | None) -> bool:
     return cubes is None or inside is None or inside == cubes
 
 
+def ordered(methods) -> list[str]:
+    """``methods`` in :data:`METHOD_ORDER`, any others after them in their given order."""
+    methods = list(methods)
+    known = [m for m in METHOD_ORDER if m in methods]
+    return known + [m for m in methods if m not in METHOD_ORDER]
+
+
 def aggregate(summaries: dict[str, list[dict]]) -> dict:
     """Per method: runs, successes, failures and every metric's statistics; the paired tests;
     the checks of the paper's claims."""
     table = {"methods": {}, "paper": PAPER}
+    summaries = {m: summaries[m] for m in ordered(summaries)}
     for method, runs in summaries.items():
         runs = list(runs)
         metrics = {key: describe(metric(s, key) for s in runs) for key, _, _ in METRICS}
@@ -105,8 +126,39 @@ def aggregate(summaries: dict[str, list[dict]]) -> dict:
             "metrics": metrics,
         }
     table["paired"] = paired_tests(summaries)
+    table["paired_phase_only"] = paired_tests(summaries, *PAIRED_PHASE_ONLY)
+    table["oracle_ratio"] = oracle_ratio(summaries)
     table["checks"] = checks(table)
     return table
+
+
+def oracle_ratio(summaries: dict, a: str = "intent", bound: str = UPPER_BOUND) -> dict:
+    """``a``'s T over the oracle's per layout (same run index), with the paired test of their
+    difference; {} when either is missing."""
+    if a not in summaries or bound not in summaries:
+        return {}
+    pairs = [
+        (metric(x, "T"), metric(y, "T"))
+        for x, y in zip(summaries[a], summaries[bound], strict=False)
+    ]
+    pairs = [(x, y) for x, y in pairs if math.isfinite(x) and math.isfinite(y) and y > 0]
+    ratios = np.array([x / y for x, y in pairs])
+    d = np.array([x - y for x, y in pairs])
+    t, df, p_t = paired_t(d)
+    return {
+        "n": len(pairs),
+        "mean_ratio": float(ratios.mean()) if len(pairs) else math.nan,
+        "max_ratio": float(ratios.max()) if len(pairs) else math.nan,
+        "ratio_of_means": (
+            float(np.mean([x for x, _ in pairs]) / np.mean([y for _, y in pairs]))
+            if pairs
+            else math.nan
+        ),
+        "mean_difference": float(d.mean()) if len(d) else math.nan,
+        "t": t,
+        "df": df,
+        "p_t": p_t,
+    }
 
 
 def paired_tests(summaries: dict, a: str = PAIRED[0], b: str = PAIRED[1]) -> dict:
@@ -182,6 +234,25 @@ def checks(table: dict) -> list[dict]:
         )
         + " (most ticks in a run)",
     )
+    # Prediction's claims, where phase_only and oracle ran (the contested scene's).
+    paired = table.get("paired_phase_only", {}).get("T", {})
+    gain, p = paired.get("mean_difference", math.nan), paired.get("p_t", math.nan)
+    add(
+        "T: phase-only minus intent > 0, paired p < 0.01",
+        [gain, p],
+        gain < 0 and p < 0.01,
+        f"intent minus phase-only {gain:.2f} s, p {_p(p)}",
+    )
+    ratio = table.get("oracle_ratio", {}).get("ratio_of_means", math.nan)
+    add("T intent within 3 % of the oracle's", [ratio], ratio <= 1.03, f"ratio {ratio:.3f}")
+    for key, label in (("conflicts", "same-cube conflicts"), ("aborts", "aborts")):
+        pair = [mean("intent", key), mean("phase_only", key)]
+        add(
+            f"{label}: intent no more than phase-only",
+            pair,
+            pair[0] <= pair[1],
+            f"{pair[0]:.2f} vs {pair[1]:.2f} per run",
+        )
     runs = sum(v["runs"] for v in m.values())
     ok = sum(v["success"] for v in m.values())
     add("every run ends with every cube in the box", [runs], ok == runs, f"{ok} of {runs} runs")
@@ -199,10 +270,34 @@ def _p(p: float) -> str:
     return "NaN" if not math.isfinite(p) else (f"{p:.4f}" if p >= 1e-4 else f"{p:.1e}")
 
 
+def column_name(method: str) -> str:
+    """A method's column head (the oracle's says it is an upper bound)."""
+    return f"**{method}** (upper bound)" if method == UPPER_BOUND else f"**{method}**"
+
+
+def _paired_lines(paired: dict, a: str, b: str) -> list[str]:
+    lines = ["", f"## Paired test: {a} minus {b}, per layout", ""]
+    if not paired:
+        return lines + [f"not run (needs both {a} and {b})"]
+    lines += [
+        "| metric | pairs | mean difference | t (df) | p (t-test) | W+ | p (exact Wilcoxon) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, r in paired.items():
+        lines.append(
+            f"| {key} | {r['n']} | {r['mean_difference']:.3f} | {r['t']:.3f} ({r['df']}) | "
+            f"{_p(r['p_t'])} | {r['wilcoxon_w_plus']:g} | {_p(r['p_wilcoxon'])} |"
+        )
+    return lines + [
+        "",
+        "Two-sided p-values; the Wilcoxon test is exact (zero differences dropped).",
+    ]
+
+
 def format_table(table: dict, wall_time: float | None = None) -> str:
     """Markdown: Table I beside the paper's, the failures, the paired tests, the checks."""
     methods = list(table["methods"])
-    header = ["metric"] + [c for m in methods for c in (f"**{m}**", "paper")]
+    header = ["metric"] + [c for m in methods for c in (column_name(m), "paper")]
     lines = [
         "# Table I: task performance and fluency (mean ± std over runs)",
         "",
@@ -240,7 +335,9 @@ def format_table(table: dict, wall_time: float | None = None) -> str:
         "",
         "Paper columns: " + "; ".join(f"{m} = {PAPER_NAMES[m]}" for m in PAPER) + ". FD, RI, HI "
         "in signed seconds (RI, HI: mean idle gap per pick-and-place cycle); H-IDLE, R-IDLE, "
-        "C-ACT, F-DEL: Hoffman's fractions of the task time. NaN: no run has the metric.",
+        "C-ACT, F-DEL: Hoffman's fractions of the task time. The paper's idle counts an "
+        "agent's waiting (holding a cube until the box is free) as activity; the rows "
+        "'waiting as idle' count it as idle. NaN: no run has the metric.",
         "",
     ]
     failed = [(m, f) for m in methods for f in table["methods"][m]["failed"]]
@@ -249,21 +346,27 @@ def format_table(table: dict, wall_time: float | None = None) -> str:
     lines += [f"- {m} run {f['run']} (seed {f['seed']}): {f['failure']}" for m, f in failed] or [
         "none"
     ]
-    lines += ["", f"## Paired test: {PAIRED[0]} minus {PAIRED[1]}, per layout", ""]
-    if table["paired"]:
-        lines += [
-            "| metric | pairs | mean difference | t (df) | p (t-test) | W+ | p (exact Wilcoxon) |",
-            "|---|---|---|---|---|---|---|",
-        ]
-        for key, r in table["paired"].items():
-            lines.append(
-                f"| {key} | {r['n']} | {r['mean_difference']:.3f} | {r['t']:.3f} ({r['df']}) | "
-                f"{_p(r['p_t'])} | {r['wilcoxon_w_plus']:g} | {_p(r['p_wilcoxon'])} |"
-            )
-        lines += ["", "Two-sided p-values; the Wilcoxon test is exact (zero differences dropped)."]
-    else:
-        lines.append(f"not run (needs both {PAIRED[0]} and {PAIRED[1]})")
-    lines += ["", "## Checks (the paper's claims)", ""]
+    lines += _paired_lines(table["paired"], *PAIRED)
+    if "phase_only" in methods:
+        lines += _paired_lines(table.get("paired_phase_only", {}), *PAIRED_PHASE_ONLY)
+    if UPPER_BOUND in methods:
+        lines += ["", f"## Intent against the {UPPER_BOUND} (an upper bound), per layout", ""]
+        r = table.get("oracle_ratio") or {}
+        if r:
+            lines += [
+                "| pairs | T ratio of means | mean T ratio | largest T ratio | mean difference "
+                "(s) | t (df) | p (t-test) |",
+                "|---|---|---|---|---|---|---|",
+                f"| {r['n']} | {r['ratio_of_means']:.3f} | {r['mean_ratio']:.3f} | "
+                f"{r['max_ratio']:.3f} | {r['mean_difference']:.3f} | {r['t']:.3f} ({r['df']}) "
+                f"| {_p(r['p_t'])} |",
+                "",
+                f"The {UPPER_BOUND} reads the simulated person's committed cube, which no robot "
+                "can: its T bounds what prediction could give.",
+            ]
+        else:
+            lines.append(f"not run (needs both intent and {UPPER_BOUND})")
+    lines += ["", "## Checks (the paper's claims, and prediction's)", ""]
     lines += [f"- [{c['result']}] {c['check']}: {c['detail']}" for c in table["checks"]]
     simulated = sum(v["wall_time"] for v in table["methods"].values())
     lines += ["", f"Simulation wall time, summed over runs: {simulated:.1f} s."]
@@ -307,8 +410,8 @@ def write_table(summaries: dict, out, wall_time: float | None = None) -> list[Pa
     with atomic_path(paths[3]) as tmp, tmp.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["method", "run", "seed", "success", *keys, "failure"])
-        for m, runs in summaries.items():
-            for i, s in enumerate(runs):
+        for m in ordered(summaries):
+            for i, s in enumerate(summaries[m]):
                 s = s or {}
                 writer.writerow(
                     [m, s.get("run", i), s.get("seed"), succeeded(s)]

@@ -25,6 +25,14 @@ Definitions, fixed here so every method is scored the same way:
 * ``F_DEL``: for every cycle start of either agent, the start minus the end of the other agent's
   latest cycle started before it (negative while that one is still under way: concurrent work),
   summed over both agents and divided by T; None when no cycle has such a partner (a solo run).
+* **Waiting counted as idle** (``RI_with_waiting``, ``HI_with_waiting``,
+  ``RI_total_with_waiting``, ``HI_total_with_waiting``, ``R_IDLE_with_waiting``,
+  ``H_IDLE_with_waiting``): the same figures with the agent's ``waiting`` intervals (its status's
+  waiting bit: the robot holding a lifted cube until it may place it, the person holding a cube
+  while the robot occupies the box) taken out of its active time. The paper's form above counts
+  such a wait as activity, since it lies inside a grasp or transport phase; an agent that only
+  waits does nothing for the task, so this form counts it as idle. Without waiting records the
+  two forms are equal.
 
 Every figure is a float or None, never NaN, so the dictionary goes into ``summary.json`` as is.
 The numerical core is plain Python on the phase lists; no Drake needed.
@@ -65,6 +73,12 @@ class FluencyMetrics:
     F_DEL: float | None
     robot_cycles: float | None
     human_cycles: float | None
+    RI_with_waiting: float | None = None
+    HI_with_waiting: float | None = None
+    RI_total_with_waiting: float | None = None
+    HI_total_with_waiting: float | None = None
+    R_IDLE_with_waiting: float | None = None
+    H_IDLE_with_waiting: float | None = None
 
     def as_dict(self) -> dict[str, float | None]:
         return dc.asdict(self)
@@ -109,6 +123,26 @@ def _length(intervals: list[tuple]) -> float:
     return sum(e - s for s, e in intervals)
 
 
+def _subtract(intervals: list[tuple], holes: Sequence[Sequence]) -> list[tuple]:
+    """``intervals`` (disjoint) with every ``holes`` interval ``[start, end]`` cut out."""
+    out = list(intervals)
+    for hs, he in holes:
+        hs, he = float(hs), float(he)
+        if he <= hs:
+            continue
+        cut = []
+        for s, e in out:
+            if he <= s or hs >= e:
+                cut.append((s, e))
+                continue
+            if hs > s:
+                cut.append((s, hs))
+            if he < e:
+                cut.append((he, e))
+        out = cut
+    return out
+
+
 def _overlap(a: list[tuple], b: list[tuple]) -> float:
     """Total time covered by both interval lists (each list's intervals are disjoint)."""
     return sum(max(0.0, min(e1, e2) - max(s1, s2)) for s1, e1 in a for s2, e2 in b)
@@ -131,9 +165,12 @@ def fluency_metrics(
     phases: Mapping[str, Sequence[Sequence]],
     first_motion: float | None,
     finish_time: float | None,
+    waiting: Mapping[str, Sequence[Sequence]] | None = None,
 ) -> FluencyMetrics:
     """The fluency figures of a run from ``phases`` (agent -> ``[[name, start, end, cube]]``,
-    agents ``robot`` and ``human``) over T's window ``[first_motion, finish_time]``.
+    agents ``robot`` and ``human``) over T's window ``[first_motion, finish_time]``;
+    ``waiting`` (agent -> ``[[start, end]]``, the task logger's ``waits``; None or a missing
+    agent: no waiting) gives the figures with waiting counted as idle.
 
     An unfinished run (either bound None) or an empty window gives every figure None.
     """
@@ -149,6 +186,9 @@ def fluency_metrics(
     robot_active, human_active = _active_intervals(robot, t0, t1), _active_intervals(human, t0, t1)
     ri_total = T - _length(robot_active)
     hi_total = T - _length(human_active)
+    waiting = waiting or {}
+    ri_total_w = T - _length(_subtract(robot_active, waiting.get("robot") or []))
+    hi_total_w = T - _length(_subtract(human_active, waiting.get("human") or []))
 
     # FD: robot reaches against the human cycle in progress (or the last one ended).
     fd = []
@@ -178,4 +218,10 @@ def fluency_metrics(
         F_DEL=sum(delays) / T if delays else None,
         robot_cycles=float(len(robot_cycles)),
         human_cycles=float(len(human_cycles)),
+        RI_with_waiting=ri_total_w / len(robot_cycles) if robot_cycles else None,
+        HI_with_waiting=hi_total_w / len(human_cycles) if human_cycles else None,
+        RI_total_with_waiting=ri_total_w,
+        HI_total_with_waiting=hi_total_w,
+        R_IDLE_with_waiting=ri_total_w / T,
+        H_IDLE_with_waiting=hi_total_w / T,
     )

@@ -38,6 +38,13 @@ does (its status and tool), and is *not* the estimator's model:
 * **Conflicts.** If the robot goes for (reaches or grasps) the cube the person committed to, the
   person re-targets at once (a new fixation and, mid-reach, a new reach from where the hand's
   reference is) and counts a re-target.
+* **Mind changes.** A share ``mind_change_rate`` of its reaches (each reach's own seeded draw;
+  none are drawn at rate 0, so the other draws are unchanged) changes its mind part-way: at a
+  fraction of the reach's duration drawn uniformly from ``mind_change_fraction``, it chooses
+  another cube it may take (by its choice weights), its gaze moves to that cube at once (the
+  eyes lead the hand to a new target: Johansson et al. 2001) and a new reach starts from where
+  the hand's reference is. These are counted apart from the conflict re-targets (output
+  ``mind_changes``); with no other cube to take the reach goes on.
 
 The ground-truth phase (``status``, the agent status of :mod:`systems.packing_task`) is exact:
 what is left of the look after the retreat is the idle phase, a wait at the box the grasp phase. Every random draw
@@ -61,6 +68,7 @@ state, so runs are reproducible and two Contexts never share draws. The numerica
     - committed_cube           (1)
     - status                   (6)
     - retargets                (1)
+    - mind_changes             (1)
 """
 
 from __future__ import annotations
@@ -82,7 +90,7 @@ MODE_NAMES = ("idle", "fixate", "reach", "grasp", "transport", "release", "retre
 MODE_PHASE = (task.IDLE, task.IDLE, task.REACH, task.GRASP, task.TRANSPORT, task.RELEASE,
               task.RETREAT)  # fmt: skip
 
-_CHOICE, _REACH, _LEAD, _AHEAD = 21, 22, 23, 24  # rng streams
+_CHOICE, _REACH, _LEAD, _AHEAD, _MIND = 21, 22, 23, 24, 25  # rng streams
 # State layout.
 (_MODE, _MODE_START, _PHASE_START, _CUBE, _GRASP_CMD, _HELD, _FIX_ID, _FIX_X, _FIX_Y, _FIX_Z,
  _DRAWS, _RETARGETS, _ATTEMPTS, _LEAD_TIME, _WAITING, _SLOT_X, _SLOT_Y, _SLOT_Z, _NEXT,
@@ -107,6 +115,8 @@ class HumanBehaviour:
     release_dwell: float = 0.10  # s: the hand opening above the box
     robot_clearance: float = 0.20  # m: never commit to a cube the robot's tool is this close to
     choice_scale: float = 0.10  # m: preference for near cubes, exp(-d / scale)
+    mind_change_rate: float = 0.0  # share of reaches whose target changes part-way
+    mind_change_fraction: tuple[float, float] = (0.2, 0.8)  # of the reach's duration, uniform
     box_zone_margin: float = 0.08  # m: the box zone is its inner footprint grown by this
     box_zone_height: float = 0.30  # m above the table: the box zone's top
     grasp_timeout: float = 1.0  # s in the grasp phase without holding the cube: retry the reach
@@ -177,7 +187,9 @@ class SimulatedHumanCore:
             low = np.maximum(low, np.asarray(release_heights, dtype=float)[order])
         self.release_z = low
         self._sched = _GIVEN_UP + self.n  # [current row, rows (t, x, y, z)...]
-        self.state_size = self._sched + 1 + 4 * _ROWS
+        # [time of the current reach's mind change (-1: none), mind changes so far]
+        self._mind = self._sched + 1 + 4 * _ROWS
+        self.state_size = self._mind + 2
 
     # ------------------------------------------------------------------------ state
     def initial_state(self, t: float = 0.0) -> np.ndarray:
@@ -190,6 +202,7 @@ class SimulatedHumanCore:
         x[_SEG + 9 : _SEG + 14] = [1.0, 0.4, 0.0, 0.0, 0.0]
         x[_T0] = t - 10.0
         self._set_schedule(x, [])
+        x[self._mind] = -1.0
         return x
 
     # ------------------------------------------------------------------- gaze schedule
@@ -235,6 +248,18 @@ class SimulatedHumanCore:
             MODE_PHASE[mode], x[_CUBE], x[_PHASE_START], mode == M_IDLE, x[_HELD], x[_WAITING] > 0.5
         )
 
+    def retargets(self, x) -> int:
+        """Re-targets so far because the robot took the person's cube."""
+        return int(x[_RETARGETS])
+
+    def mind_changes(self, x) -> int:
+        """Reaches so far whose target the person changed part-way."""
+        return int(x[self._mind + 1])
+
+    def mind_change_time(self, x) -> float:
+        """When the current reach's target will change (-1: it will not)."""
+        return float(x[self._mind])
+
     def committed_cube(self, x) -> int:
         return int(x[_CUBE]) if int(x[_MODE]) in (M_FIXATE, M_REACH, M_GRASP) else -1
 
@@ -252,13 +277,18 @@ class SimulatedHumanCore:
         # Not in the box, and lying where a hand can pick it up: on the table, or fallen on
         # another cube or the box's rim (picked up again and put in a free slot).
         ok = ~self.box.contains(cubes) & (cubes[:, 2] < self.box.rim_z + self.cube_size)
-        ok &= x[_GIVEN_UP : _GIVEN_UP + self.n] < 0.5
         for c in (int(round(robot_status[task.STATUS_HELD])), self.robot_claims(robot_status)):
             if 0 <= c < self.n:
                 ok[c] = False
         if ok.any() and np.all(np.isfinite(tool)):  # (none left: the tool changes nothing)
             ok &= np.linalg.norm(cubes - tool, axis=1) > b.robot_clearance
-        return ok
+        kept = ok & (x[_GIVEN_UP : _GIVEN_UP + self.n] < 0.5)
+        # Only cubes it gave up are left and the robot stands idle, holding nothing (out of the
+        # hand's way): it tries them again rather than wait for a robot that may wait for it.
+        robot_idle = int(round(robot_status[task.STATUS_PHASE])) == task.IDLE
+        if not kept.any() and robot_idle and int(round(robot_status[task.STATUS_HELD])) < 0:
+            return ok
+        return kept
 
     def choose(self, x, ok, cubes) -> int | None:
         """One seeded draw among the available cubes (near the hand's home first)."""
@@ -385,6 +415,7 @@ class SimulatedHumanCore:
             return x
         if mode in (M_FIXATE, M_REACH) and cube >= 0 and cube in (claimed, robot_held):
             x[_RETARGETS] += 1  # the robot took the committed cube: choose again
+            x[self._mind] = -1.0
             ok = self.available(x, robot_status, cubes, tool)
             new = self.choose(x, ok, cubes)
             if new is None:
@@ -414,8 +445,12 @@ class SimulatedHumanCore:
             if since >= x[_LEAD_TIME] - 1e-9:
                 self._move(x, t, cubes[cube])
                 self._set_mode(x, M_REACH, t)
+                self._plan_mind_change(x, t)
         elif mode == M_REACH:
-            if self._segment_done(x, t):
+            if 0 <= x[self._mind] <= t + 1e-9:
+                self._change_mind(x, t, robot_status, cubes, tool)
+            elif self._segment_done(x, t):
+                x[self._mind] = -1.0
                 x[_GRASP_CMD] = cube
                 self._set_mode(x, M_GRASP, t)
         elif mode == M_GRASP:
@@ -463,6 +498,35 @@ class SimulatedHumanCore:
                     self._set_mode(x, M_IDLE, t)
                 x[_NEXT], x[_NEXT_T] = -1.0, -1.0
         return x
+
+    def _plan_mind_change(self, x, t: float) -> None:
+        """At a reach's start: whether and when its target will change (no draw at rate 0)."""
+        b = self.behaviour
+        x[self._mind] = -1.0
+        if b.mind_change_rate <= 0:
+            return
+        rng = np.random.default_rng([self.seed, _MIND, int(x[_DRAWS])])
+        x[_DRAWS] += 1
+        u, fraction = rng.random(), rng.uniform(*b.mind_change_fraction)
+        if u < b.mind_change_rate:
+            x[self._mind] = t + fraction * x[_SEG + 9]
+
+    def _change_mind(self, x, t: float, robot_status, cubes, tool) -> None:
+        """Mid-reach: another cube by the choice weights, the gaze on it, a new reach there
+        (none other to take: the reach goes on)."""
+        x[self._mind] = -1.0
+        cube = int(x[_CUBE])
+        ok = self.available(x, robot_status, cubes, tool)
+        ok[cube] = False
+        new = self.choose(x, ok, cubes)
+        if new is None:
+            return
+        x[self._mind + 1] += 1
+        x[_CUBE], x[_ATTEMPTS] = new, 0
+        self._set_schedule(x, [])
+        self._fixate(x, cubes[new])
+        self._move(x, t, cubes[new])
+        x[_MODE_START] = t
 
     def _commit_next(self, x, t: float, robot_status, cubes, tool) -> None:
         """During a retreat: chooses the next cube and starts its gaze schedule now (the hand
@@ -515,10 +579,16 @@ class SimulatedHuman(LeafSystem):
         self._vector_output("committed_cube", lambda x: [core.committed_cube(x)], xd)
         self._vector_output("status", core.status, xd)
         self._vector_output("retargets", lambda x: [x[_RETARGETS]], xd)
+        self._vector_output("mind_changes", lambda x: [core.mind_changes(x)], xd)
 
     @property
     def core(self) -> SimulatedHumanCore:
         return self._core
+
+    def counts(self, context) -> tuple[int, int]:
+        """``(retargets, mind_changes)`` so far in ``context``."""
+        x = self._x(context)
+        return self._core.retargets(x), self._core.mind_changes(x)
 
     def _vector_output(self, name, fn, tickets):
         size = len(fn(self._core.initial_state()))

@@ -306,7 +306,7 @@ def test_table_of_handcrafted_summaries():
     safety = "zero protective-separation violations (ISO/TS 15066 S_p) in every run of every method"
     assert results[safety] == "FAIL"
     details = {c["check"]: c["detail"] for c in aggregated["checks"]}
-    assert details[safety] == "intent 2, turn_taking no monitor (most ticks in a run)"
+    assert details[safety] == "turn_taking no monitor, intent 2 (most ticks in a run)"
     for run in summaries["intent"]:
         run["safety_violations"] = 0
     results = {c["check"]: c["result"] for c in table.aggregate(summaries)["checks"]}
@@ -314,12 +314,87 @@ def test_table_of_handcrafted_summaries():
     assert results["T: intent < turn-taking < solo human < solo robot"] == "not run"
     text = table.format_table(aggregated, wall_time=12.5)
     assert (
-        "| T, task time (s) | 32.00 ± 2.00 | 36.49 ± 2.78 | 40.50 ± 0.71 | 40.69 ± 6.68 |" in text
+        "| T, task time (s) | 40.50 ± 0.71 | 40.69 ± 6.68 | 32.00 ± 2.00 | 36.49 ± 2.78 |" in text
     )
     assert "| H-IDLE (share of T) | NaN |  | NaN |  |" in text
     assert "- turn_taking run 2 (seed 2): timeout" in text
     assert "| T | 2 | -8.500 |" in text
     assert "12.5 s" in text
+
+
+def _six_methods():
+    """Three layouts of each of the six methods, given out of order; worked figures below."""
+    t = {
+        "oracle": [30.0, 31.0, 32.0],
+        "intent": [30.6, 31.0, 33.6],
+        "phase_only": [33.0, 34.0, 35.0],
+        "turn_taking": [40.0, 41.0, 42.0],
+        "solo_robot": [64.0, 64.5, 65.0],
+        "solo_human": [58.0, 59.0, 60.0],
+    }
+    extra = {
+        "intent": {"aborts": 2, "retargets": 1, "mind_changes": 3, "conflicts": 0},
+        "phase_only": {"aborts": 0, "retargets": 2, "mind_changes": 3, "conflicts": 1},
+    }
+    return {
+        m: [_summary(i, v, **extra.get(m, {})) for i, v in enumerate(ts)] for m, ts in t.items()
+    }
+
+
+def test_table_orders_the_six_methods_and_tests_intent_against_phase_only_and_the_oracle():
+    aggregated = table.aggregate(_six_methods())
+    assert list(aggregated["methods"]) == list(table.METHOD_ORDER)
+    # intent minus phase_only: -2.4, -3.0, -1.4 (mean -2.267, sd 0.808: t -4.857 on 2 df).
+    paired = aggregated["paired_phase_only"]["T"]
+    assert paired["n"] == 3 and paired["mean_difference"] == pytest.approx(-6.8 / 3)
+    assert paired["t"] == pytest.approx(-34 / 7) and paired["df"] == 2
+    # Student's t on 2 df, two-sided: p = 1 - |t| / sqrt(t^2 + 2) = 0.0399.
+    assert paired["p_t"] == pytest.approx(1 - (34 / 7) / math.sqrt((34 / 7) ** 2 + 2))
+    # intent over oracle: 1.02, 1.0, 1.05; the means 31.733 / 31.0.
+    ratio = aggregated["oracle_ratio"]
+    assert ratio["n"] == 3 and ratio["mean_ratio"] == pytest.approx((1.02 + 1.0 + 1.05) / 3)
+    assert ratio["max_ratio"] == pytest.approx(1.05)
+    assert ratio["ratio_of_means"] == pytest.approx(95.2 / 93.0)
+    results = {c["check"]: c["result"] for c in aggregated["checks"]}
+    assert results["T: phase-only minus intent > 0, paired p < 0.01"] == "FAIL"  # p 0.04
+    assert results["T intent within 3 % of the oracle's"] == "pass"  # 1.024
+    assert results["same-cube conflicts: intent no more than phase-only"] == "pass"
+    assert results["aborts: intent no more than phase-only"] == "FAIL"  # 2 against 0
+    rows = aggregated["methods"]
+    assert rows["intent"]["metrics"]["mind_changes"]["mean"] == 3.0
+    assert math.isnan(rows["oracle"]["metrics"]["aborts"]["mean"])  # not written: NaN
+    text = table.format_table(aggregated)
+    assert "| metric | **solo_human** | paper | **solo_robot** | paper | **turn_taking** |" in text
+    assert "**oracle** (upper bound)" in text
+    assert "| robot aborts | NaN |  | NaN |  | NaN |  | 0.00 ± 0.00 |  | 2.00 ± 0.00 |" in text
+    assert "## Paired test: intent minus phase_only, per layout" in text
+    assert "| T | 3 | -2.267 | -4.857 (2) | 0.0399 |" in text
+    assert "| 3 | 1.024 | 1.023 | 1.050 | 0.733 |" in text
+
+
+def test_table_copes_with_any_subset_of_the_methods(tmp_path):
+    six = _six_methods()
+    for subset in (["intent"], ["oracle", "turn_taking"], ["phase_only", "solo_human"]):
+        summaries = {m: six[m] for m in subset}
+        aggregated = table.aggregate(summaries)
+        assert list(aggregated["methods"]) == [m for m in table.METHOD_ORDER if m in subset]
+        text = table.format_table(aggregated)
+        results = {c["check"]: c["result"] for c in aggregated["checks"]}
+        assert results["T: phase-only minus intent > 0, paired p < 0.01"] == "not run"
+        assert results["T intent within 3 % of the oracle's"] == "not run"
+        assert ("phase_only" in subset) == ("intent minus phase_only" in text)
+        assert ("oracle" in subset) == ("(an upper bound)" in text)
+        assert all(p.exists() for p in table.write_table(summaries, tmp_path / "_".join(subset)))
+    # An unknown method goes after the six.
+    assert table.ordered(["hold", "intent", "solo_robot"]) == ["solo_robot", "intent", "hold"]
+
+
+def test_table_has_both_idle_forms():
+    runs = [_summary(0, 30.0, RI=0.5, RI_with_waiting=0.9, H_IDLE=0.2, H_IDLE_with_waiting=0.3)]
+    text = table.format_table(table.aggregate({"intent": runs}))
+    assert "| RI, robot idle per cycle (s) | 0.50 |" in text
+    assert "| RI, waiting as idle (s) | 0.90 |" in text
+    assert "| H-IDLE, waiting as idle (share of T) | 0.300 |" in text
 
 
 def test_missing_methods_and_metrics_never_crash(tmp_path):

@@ -70,6 +70,62 @@ def test_waiting_is_drawn_in_its_own_colour_inside_its_phase():
     plt.close(fig)
 
 
+def test_lane_blocks_cut_waiting_out_of_grasp_and_transport_for_both_agents():
+    run = _run(0, 7.5)
+    human = figures.lane_blocks(run, "human")
+    assert [(k, pytest.approx(s), pytest.approx(e)) for k, s, e in human] == [
+        ("reach", 1.0, 2.0),
+        ("grasp", 2.0, 2.2),
+        ("waiting", 2.2, 3.4),
+        ("grasp", 3.4, 3.5),
+        ("transport", 3.5, 5.0),
+        ("release", 5.0, 5.2),
+        ("retreat", 5.2, 6.0),
+    ]
+    robot = figures.lane_blocks(run, "robot")
+    assert [(k, pytest.approx(s), pytest.approx(e)) for k, s, e in robot][2:5] == [
+        ("transport", 2.7, 3.0),
+        ("waiting", 3.0, 5.0),
+        ("transport", 5.0, 6.0),
+    ]
+    # A wait over a grasp and a release together leaves neither drawn under it.
+    run["waiting"]["human"] = [[1.9, 5.3]]
+    kinds = [(k, s, e) for k, s, e in figures.lane_blocks(run, "human")]
+    assert [k for k, _, _ in kinds] == ["reach", "waiting", "retreat"]
+    # Without waiting records the phases are drawn whole.
+    assert [k for k, _, _ in figures.lane_blocks(_run(0, 7.5, waits=False), "human")] == [
+        "reach", "grasp", "transport", "release", "retreat"
+    ]  # fmt: skip
+
+
+def _bars(fig, colour):
+    """(lane, start, end) of the bars of ``colour``: lane 1 the person's, 0 the robot's."""
+    out = []
+    for ax in fig.axes:
+        for c in ax.collections:
+            if tuple(c.get_facecolor()[0]) == pytest.approx(to_rgba(colour)):
+                v = c.get_paths()[0].vertices
+                out.append((round(v[:, 1].mean()), v[:, 0].min(), v[:, 0].max()))
+    return sorted(out)
+
+
+def test_no_grasp_or_release_bar_is_drawn_where_an_agent_waits():
+    fig = _figure({"intent": [_run(0, 7.5)]})
+    grey = _bars(fig, figures.PHASE_COLOURS["grasp"])
+    # From the first motion at 1 s: the robot's grasp and release; the person's grasp before
+    # and after its wait (1.0-1.2, 2.4-2.5) and its release.
+    expected = [(0, 1.5, 1.7), (0, 5.0, 5.2), (1, 1.0, 1.2), (1, 2.4, 2.5), (1, 4.0, 4.2)]
+    assert grey == [(lane, pytest.approx(s), pytest.approx(e)) for lane, s, e in expected]
+    waits = _bars(fig, figures.WAITING_COLOUR)
+    assert waits == [(0, pytest.approx(2.0), pytest.approx(4.0)), (1, pytest.approx(1.2),
+                     pytest.approx(2.4))]  # fmt: skip
+    for lane, lo, hi in waits:  # nothing else drawn under or over a wait in its lane
+        for colour in figures.PHASE_COLOURS.values():
+            for other, s, e in _bars(fig, colour):
+                assert other != lane or e <= lo + 1e-9 or s >= hi - 1e-9
+    plt.close(fig)
+
+
 def test_the_figure_names_the_run_it_shows_and_why():
     fig = _figure({"intent": [_run(0, 7.5), _run(1, 6.5), _run(2, 9.0)]})
     texts = [t.get_text() for t in fig.findobj(Text)]

@@ -116,3 +116,47 @@ def test_summary_json_carries_the_metrics_and_box_conflicts():
     timeout = TaskLog(False, None, 0.0, None, 1, phases, None, 0)
     summary = SimulationResult("intent", 0, 5.0, 1.0, poses, poses, timeout).summary()
     assert summary["FD"] is None and summary["H_IDLE"] is None and summary["box_conflicts"] == 0
+
+
+def test_waiting_counts_as_idle_in_the_new_form_and_as_activity_in_the_papers():
+    # The turn-taking log above (T 10.5 s); the human waits 0.5 s inside its first cycle
+    # ([0.9, 1.4] within 0-3.0) and the robot 0.4 s in its first transport (3.6-4.8:
+    # [4.0, 4.4]) plus a wait that straddles the run's end ([10.4, 10.7]: 0.1 s inside T).
+    phases = {
+        "human": agent_log([0.0, 4.3], HUMAN, 10.5),
+        "robot": agent_log([2.2, 6.5], ROBOT, 10.5),
+    }
+    waiting = {"human": [[0.9, 1.4]], "robot": [[4.0, 4.4], [10.4, 10.7]]}
+    m = fluency_metrics(phases, 0.0, 10.5, waiting)
+    # The paper's form is unchanged by waiting.
+    assert m.RI_total == pytest.approx(2.5) and m.HI_total == pytest.approx(4.5)
+    assert m.RI == pytest.approx(1.25) and m.H_IDLE == pytest.approx(4.5 / 10.5)
+    # With waiting as idle: robot 2.5 + 0.4 + 0.1 = 3.0 s, human 4.5 + 0.5 = 5.0 s.
+    assert m.RI_total_with_waiting == pytest.approx(3.0)
+    assert m.HI_total_with_waiting == pytest.approx(5.0)
+    assert m.RI_with_waiting == pytest.approx(1.5) and m.HI_with_waiting == pytest.approx(2.5)
+    assert m.R_IDLE_with_waiting == pytest.approx(3.0 / 10.5)
+    assert m.H_IDLE_with_waiting == pytest.approx(5.0 / 10.5)
+    # A wait over an idle phase adds nothing (already idle): the human's 3.0-4.3 gap.
+    m = fluency_metrics(phases, 0.0, 10.5, {"human": [[3.2, 3.8]]})
+    assert m.HI_total_with_waiting == pytest.approx(4.5)
+    # No waiting record: both forms agree.
+    m = fluency_metrics(phases, 0.0, 10.5)
+    assert m.RI_with_waiting == m.RI and m.HI_total_with_waiting == m.HI_total
+    assert m.H_IDLE_with_waiting == m.H_IDLE
+
+
+def test_summary_json_has_both_idle_forms_from_the_loggers_waits():
+    phases = {
+        "human": agent_log([0.0, 4.3], HUMAN, 10.5),
+        "robot": agent_log([2.2, 6.5], ROBOT, 10.5),
+    }
+    waits = {"robot": [[4.0, 4.4]], "human": [[0.9, 1.4]]}
+    log = TaskLog(True, 10.5, 0.0, 10.5, 2, phases, 0.2, 1, waits=waits)
+    poses = np.zeros((2, 7))
+    summary = SimulationResult("intent", 0, 10.6, 1.0, poses, poses, log).summary()
+    assert summary["RI"] == pytest.approx(1.25)
+    assert summary["RI_with_waiting"] == pytest.approx(1.45)
+    assert summary["HI_with_waiting"] == pytest.approx(2.5)
+    assert summary["H_IDLE_with_waiting"] == pytest.approx(5.0 / 10.5)
+    assert summary["waiting"] == waits

@@ -217,6 +217,106 @@ def test_retargets_when_the_robot_takes_its_cube():
     assert t0 == pytest.approx(0.9)
 
 
+def _reach_start(c, x):
+    """Steps ``x`` (just committed at t = 0) into its reach; returns (x, the reach's start)."""
+    t = 0.01
+    while c.mode(x) != M_REACH:
+        x = c.step(x, t, robot(), CUBES, -1, FAR_TOOL)
+        t = round(t + 0.01, 9)
+    return x, t - 0.01
+
+
+def test_mind_change_mid_reach_moves_gaze_and_hand_to_another_cube_and_is_counted():
+    c = core(gaze=GazeBehaviour.ideal(), mind_change_rate=1.0, mind_change_fraction=(0.5, 0.5))
+    x = c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL)
+    first = c.committed_cube(x)
+    x, t_start = _reach_start(c, x)
+    duration = c.reach_of(x)[0].duration
+    t_change = c.mind_change_time(x)
+    assert t_change == pytest.approx(t_start + 0.5 * duration)  # half-way, as the range says
+    t = t_start + 0.01
+    while t < t_change - 1e-9:
+        x = c.step(x, t, robot(), CUBES, -1, FAR_TOOL)
+        t = round(t + 0.01, 9)
+    assert c.committed_cube(x) == first and c.mind_changes(x) == 0
+    p_before, _ = c.reference(x, t)
+    fixations = x[6]
+    x = c.step(x, t, robot(), CUBES, -1, FAR_TOOL)
+    second = c.committed_cube(x)
+    assert second not in (first, -1) and c.mode(x) == M_REACH
+    assert c.mind_changes(x) == 1 and c.retargets(x) == 0  # not a conflict re-target
+    np.testing.assert_allclose(x[7:10], CUBES[second])  # the gaze is on the new cube at once
+    assert x[6] == fixations + 1
+    reach, t0 = c.reach_of(x)
+    np.testing.assert_allclose(reach.start, p_before, atol=1e-9)  # from where the hand is
+    np.testing.assert_allclose(reach.aim, CUBES[second])
+    assert t0 == pytest.approx(t) and c.mind_change_time(x) == -1.0
+    # The new reach ends in a grasp of the new cube; no second change in the same reach.
+    x = run_core(c, x, t + 0.01, t + reach.duration + 0.05)
+    assert c.mode(x) == M_GRASP and x[4] == second and c.mind_changes(x) == 1
+
+
+def test_mind_change_rate_is_the_share_of_reaches_and_zero_draws_nothing():
+    changed = 0
+    for seed in range(40):
+        c = core(seed, gaze=GazeBehaviour.ideal(), mind_change_rate=0.3)
+        x = c.step(c.initial_state(), 0.0, robot(), CUBES, -1, FAR_TOOL)
+        x, t_start = _reach_start(c, x)
+        t_change = c.mind_change_time(x)
+        if t_change >= 0:
+            changed += 1
+            duration = c.reach_of(x)[0].duration
+            assert 0.2 * duration - 1e-9 <= t_change - t_start <= 0.8 * duration + 1e-9
+    # 40 reaches at 30 %: 12 expected; the binomial's 99.9 % range is 4-22.
+    assert 4 <= changed <= 22
+    # Rate 0: the same run as a person without the field, draw for draw.
+    a, b = core(5), core(5, mind_change_rate=0.0)
+    xa = run_core(a, a.initial_state(), 0.0, 4.0)
+    xb = run_core(b, b.initial_state(), 0.0, 4.0)
+    np.testing.assert_array_equal(xa, xb)
+    assert a.mind_change_time(xa) == -1.0 and a.mind_changes(xa) == 0
+
+
+def test_no_mind_change_without_another_cube_to_take():
+    one = CUBES[:1]
+    c = SimulatedHumanCore(
+        HOME, BOX, 0.045, 1, 0, HumanBehaviour(gaze=GazeBehaviour.ideal(), mind_change_rate=1.0)
+    )
+    x = c.step(c.initial_state(), 0.0, robot(), one, -1, FAR_TOOL)
+    x = run_core(c, x, 0.01, 3.0, cubes=one)
+    assert c.mind_changes(x) == 0 and c.mode(x) == M_GRASP and x[4] == 0
+
+
+def test_leaf_system_reports_mind_changes_and_retargets():
+    c = core(gaze=GazeBehaviour.ideal(), mind_change_rate=1.0, mind_change_fraction=(0.3, 0.3))
+    human = SimulatedHuman(c)
+    ctx = human.CreateDefaultContext()
+    human.GetInputPort("robot_status").FixValue(ctx, robot())
+    human.GetInputPort("cube_poses").FixValue(ctx, np.hstack([CUBES, np.zeros((3, 1))]).ravel())
+    human.GetInputPort("human_attached").FixValue(ctx, [-1.0])
+    human.GetInputPort("robot_tool_position").FixValue(ctx, FAR_TOOL)
+    sim = Simulator(human, ctx)
+    sim.Initialize()
+    assert human.GetOutputPort("mind_changes").Eval(ctx)[0] == 0
+    sim.AdvanceTo(1.5)  # the ideal gaze leads by at most 0.7 s; the change 30 % into the reach
+    assert human.GetOutputPort("mind_changes").Eval(ctx)[0] == 1
+    assert human.counts(ctx) == (0, 1)
+
+
+def test_given_up_cubes_are_tried_again_only_when_nothing_else_is_left_and_the_robot_idles():
+    c = core()
+    x = c.initial_state()
+    x[c._sched - c.n : c._sched] = [1.0, 0.0, 0.0]  # cube 0 given up
+    assert list(c.available(x, robot(), CUBES, FAR_TOOL)) == [False, True, True]
+    in_box = CUBES.copy()
+    in_box[1:] = [[-0.05, 0.48, 0.03], [-0.02, 0.45, 0.03]]  # cubes 1 and 2 in the box
+    # Only the given-up cube is left: tried again while the robot idles holding nothing ...
+    assert list(c.available(x, robot(), in_box, FAR_TOOL)) == [True, False, False]
+    # ... not while it moves or holds a cube.
+    assert not c.available(x, robot(task.REACH, cube=1), in_box, FAR_TOOL).any()
+    assert not c.available(x, robot(task.IDLE, held=1), in_box, FAR_TOOL).any()
+
+
 def test_leaf_system_two_contexts_and_reinitialisation():
     c = core()
     builder = DiagramBuilder()
