@@ -33,6 +33,10 @@ Definitions, fixed here so every method is scored the same way:
   such a wait as activity, since it lies inside a grasp or transport phase; an agent that only
   waits does nothing for the task, so this form counts it as idle. Without waiting records the
   two forms are equal.
+* ``robot_idle_at_reach_onset``: the share of the person's reach onsets (the first reach of each
+  of its cycles in the window) at which the robot is idle (its phase ``idle``, or not recorded):
+  how often the robot has nothing under way when a prediction could start it; None without a
+  human reach.
 
 Every figure is a float or None, never NaN, so the dictionary goes into ``summary.json`` as is.
 The numerical core is plain Python on the phase lists; no Drake needed.
@@ -79,6 +83,7 @@ class FluencyMetrics:
     HI_total_with_waiting: float | None = None
     R_IDLE_with_waiting: float | None = None
     H_IDLE_with_waiting: float | None = None
+    robot_idle_at_reach_onset: float | None = None
 
     def as_dict(self) -> dict[str, float | None]:
         return dc.asdict(self)
@@ -157,6 +162,24 @@ def _paired_end(start: float, partner: list[Cycle]) -> float | None:
     return before[-1].end if before else None
 
 
+def _phase_at(records: Sequence[Sequence], t: float) -> str:
+    """The agent's phase at ``t`` (a phase starting at ``t`` counts; none recorded: idle)."""
+    for name, s, e, _cube in records:
+        if float(s) <= t < float(e):
+            return name
+    return _IDLE
+
+
+def reach_onsets(records: Sequence[Sequence], t0: float, t1: float) -> list[float]:
+    """The starts of the agent's cycles that begin with a reach, within ``[t0, t1)``."""
+    return [
+        c.start
+        for c in cycles(records)
+        if t0 - 1e-12 <= c.start < t1
+        and any(n == _REACH and abs(float(s) - c.start) < _CONTIGUOUS for n, s, _, _ in records)
+    ]
+
+
 def _mean(values: list[float]) -> float | None:
     return sum(values) / len(values) if values else None
 
@@ -198,6 +221,9 @@ def fluency_metrics(
             if end is not None:
                 fd.append(float(s) - end)
 
+    onsets = reach_onsets(human, t0, t1)
+    robot_idle = [_phase_at(robot, t) == _IDLE for t in onsets]
+
     delays = []
     for own, other in ((robot_cycles, human_cycles), (human_cycles, robot_cycles)):
         for c in own:
@@ -224,4 +250,5 @@ def fluency_metrics(
         HI_total_with_waiting=hi_total_w,
         R_IDLE_with_waiting=ri_total_w / T,
         H_IDLE_with_waiting=hi_total_w / T,
+        robot_idle_at_reach_onset=sum(robot_idle) / len(robot_idle) if robot_idle else None,
     )

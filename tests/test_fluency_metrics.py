@@ -160,3 +160,22 @@ def test_summary_json_has_both_idle_forms_from_the_loggers_waits():
     assert summary["HI_with_waiting"] == pytest.approx(2.5)
     assert summary["H_IDLE_with_waiting"] == pytest.approx(5.0 / 10.5)
     assert summary["waiting"] == waits
+
+
+def test_robot_idle_at_the_persons_reach_onsets():
+    # Turn-taking log: the person's reaches start at 0 (the robot idle until 2.2) and 4.3 (the
+    # robot in its first cycle, 2.2-6.2): idle at one onset of two.
+    phases = {
+        "human": agent_log([0.0, 4.3], HUMAN, 10.5),
+        "robot": agent_log([2.2, 6.5], ROBOT, 10.5),
+    }
+    assert fluency_metrics(phases, 0.0, 10.5).robot_idle_at_reach_onset == pytest.approx(0.5)
+    # The robot starting later (8.0): idle at both; a robot's cycle starting exactly at the
+    # onset counts as busy.
+    phases["robot"] = agent_log([8.0], ROBOT, 12.0)
+    assert fluency_metrics(phases, 0.0, 12.0).robot_idle_at_reach_onset == 1.0
+    phases["robot"] = agent_log([0.0, 4.3], ROBOT, 10.5)
+    assert fluency_metrics(phases, 0.0, 10.5).robot_idle_at_reach_onset == 0.0
+    # No human reach (solo robot): undefined.
+    solo = {"human": [["idle", 0.0, 9.5, -1]], "robot": agent_log([0.0], ROBOT, 9.5)}
+    assert fluency_metrics(solo, 0.0, 9.5).robot_idle_at_reach_onset is None
