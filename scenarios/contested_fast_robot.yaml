@@ -15,6 +15,9 @@ scene:
 human:
   choice_scale: 10.0
   robot_clearance: 0.12
+  # A fifth of the reaches change target part-way (no published figure; swept over 0, 0.2 and
+  # 0.4 on seeds 0-2 with the intent method: 0, 8 and 15 changes in 3 runs, every run done).
+  mind_change_rate: 0.2
 robot:
   tcp_speed: 2.0
   tcp_acceleration: 9.0

@@ -29,7 +29,9 @@ does (its status and tool), and is *not* the estimator's model:
 * **Grasp and release** go through the shared attachment: the grasp command names the cube at
   the end of the reach; the grasp phase lasts at least ``grasp_dwell`` and until the attachment
   holds the cube (otherwise the reach is retried ``max_attempts`` times, then the cube is given
-  up); the cube is let go above the box, the release lasting ``release_dwell``. Gaze leaves the
+  up: tried again only once nothing else is left and the robot stands idle holding nothing, so
+  a person and a robot that each yield the cube never wait for each other); the cube is let go
+  above the box, the release lasting ``release_dwell``. Gaze leaves the
   cube for the box as the grasp closes (Johansson et al. 2001).
 * **The box.** Holding a cube, it waits (still in the grasp phase, ``waiting`` = 1) while the
   robot occupies the box: the robot releasing, or its tool inside the box zone; after

@@ -132,3 +132,15 @@ def test_scenario_settings_reach_the_systems():
 def test_bad_safety_fields_are_named(override, message):
     with pytest.raises(ScenarioError, match=re.escape(message)):
         load_scenario(None, [override])
+
+
+def test_mind_change_settings_reach_the_person():
+    s = load_scenario("scenarios/contested.yaml")
+    b = adapters.human_behaviour(s)
+    assert b.mind_change_rate == s.human.mind_change_rate > 0
+    assert b.mind_change_fraction == tuple(s.human.mind_change_fraction)
+    s = load_scenario(
+        None, ["human.mind_change_rate=0.3", "human.mind_change_fraction=[0.4, 0.6]"]
+    )
+    b = adapters.human_behaviour(s)
+    assert (b.mind_change_rate, b.mind_change_fraction) == (0.3, (0.4, 0.6))
