@@ -171,6 +171,7 @@ def supervisor_params(scenario: Scenario) -> SupervisorParams:
 def human_behaviour(scenario) -> HumanBehaviour:
     """The simulated person's task behaviour: the ``human`` section and the scene's box zone."""
     h, s = scenario.human, scenario.scene
+    base = HumanBehaviour()  # its reach families, slowed by movement_time_scale
     return HumanBehaviour(
         gaze=gaze_behaviour(scenario),
         next_lead=float(h.gaze_next_lead),
@@ -182,6 +183,8 @@ def human_behaviour(scenario) -> HumanBehaviour:
         choice_scale=h.choice_scale,
         mind_change_rate=float(h.mind_change_rate),
         mind_change_fraction=(float(h.mind_change_fraction[0]), float(h.mind_change_fraction[1])),
+        reach=base.reach.scaled(float(h.movement_time_scale)),
+        carry=base.carry.scaled(float(h.movement_time_scale)),
         box_zone_margin=s.box_zone_margin,
         box_zone_height=s.box_zone_height,
     )

@@ -170,6 +170,9 @@ class HumanConfig:
     # choice weights), and when: a fraction of the reach's duration, uniform in [low, high] (no
     # published figure: a parameter to sweep; 0 never).
     mind_change_rate: float = 0.0
+    # The person's reach, transport and retreat durations times this (1: the human-like family
+    # of systems/human_reach.py; above 1 a slower person).
+    movement_time_scale: float = 1.0
     mind_change_fraction: list[float] = dc.field(
         default_factory=lambda: [0.2, 0.8], metadata=_shape(2)
     )
@@ -1098,6 +1101,7 @@ def _validate_human(scenario: Scenario, errors: list[str]) -> None:
         errors, h.choice_scale > 0, "human.choice_scale", f"must be positive, got {h.choice_scale}"
     )
     _within(errors, "human.mind_change_rate", h.mind_change_rate, 0.0, 1.0)
+    _within(errors, "human.movement_time_scale", h.movement_time_scale, 0.5, 3.0)
     lo, hi = h.mind_change_fraction
     _require(
         errors,

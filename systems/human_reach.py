@@ -58,6 +58,16 @@ class HumanReachParams:
     bow_sd: float = 0.01  # m
     endpoint_sigma: tuple[float, float, float] = (0.006, 0.003, 0.002)  # m: along, across, up
 
+    def scaled(self, factor: float) -> HumanReachParams:
+        """The same family with every duration ``factor`` times as long (a slower person)."""
+        lo, hi = self.duration_range
+        return dc.replace(
+            self,
+            duration_offset=self.duration_offset * factor,
+            duration_per_metre=self.duration_per_metre * factor,
+            duration_range=(lo * factor, hi * factor),
+        )
+
 
 def _beta_table(b: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(tau, u, du/dtau) of the Beta(3, b) timing law on a fine lattice."""

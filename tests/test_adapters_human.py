@@ -6,6 +6,7 @@ import json
 import math
 import re
 
+import numpy as np
 import pytest
 
 from diagrams import adapters
@@ -14,6 +15,7 @@ from systems import rates
 from systems.gaze_behaviour import GazeBehaviour
 from systems.gaze_tracker import TrackerParams
 from systems.human_arm_generator import GeneratorParams
+from systems.human_reach import draw_reach
 from systems.perception import MocapParams, ObjectParams
 from systems.perception_systems import GazeTracker, ObjectDetector, TorsoTracker
 from systems.phase_segmenter import SegmenterParams
@@ -139,8 +141,25 @@ def test_mind_change_settings_reach_the_person():
     b = adapters.human_behaviour(s)
     assert b.mind_change_rate == s.human.mind_change_rate > 0
     assert b.mind_change_fraction == tuple(s.human.mind_change_fraction)
-    s = load_scenario(
-        None, ["human.mind_change_rate=0.3", "human.mind_change_fraction=[0.4, 0.6]"]
-    )
+    s = load_scenario(None, ["human.mind_change_rate=0.3", "human.mind_change_fraction=[0.4, 0.6]"])
     b = adapters.human_behaviour(s)
     assert (b.mind_change_rate, b.mind_change_fraction) == (0.3, (0.4, 0.6))
+
+
+def test_a_slower_person_takes_longer_for_every_movement():
+    b = adapters.human_behaviour(load_scenario(None, ["human.movement_time_scale=1.5"]))
+    default = adapters.human_behaviour(Scenario())
+    for slow, base in ((b.reach, default.reach), (b.carry, default.carry)):
+        assert slow.duration_offset == pytest.approx(1.5 * base.duration_offset)
+        assert slow.duration_per_metre == pytest.approx(1.5 * base.duration_per_metre)
+        assert slow.duration_range == pytest.approx(tuple(1.5 * v for v in base.duration_range))
+        assert slow.peak_fraction == base.peak_fraction and slow.lift == base.lift
+    # The same seeded trials take 1.5 times as long (every one inside the ranges here).
+    start, aim = np.array([-0.47, 0.26, 0.06]), np.array([-0.2, 0.0, 0.0225])
+    for seed in range(5):
+        fast = draw_reach(np.random.default_rng(seed), start, aim, default.reach)
+        slow = draw_reach(np.random.default_rng(seed), start, aim, b.reach)
+        assert slow.duration == pytest.approx(1.5 * fast.duration)
+        np.testing.assert_allclose(slow.endpoint, fast.endpoint)
+    with pytest.raises(ScenarioError, match="human.movement_time_scale: must be in"):
+        load_scenario(None, ["human.movement_time_scale=0.1"])

@@ -243,8 +243,14 @@ def test_kernels_are_the_estimators():
         ("robot.base_xyz=[0.3, 0.0, 1.0]", "robot.base_xyz: the base must stand on the table"),
         ("safety.reaction_time=-1", "safety.reaction_time: must be in [0.0, 5.0]"),
         ("human.mind_change_rate=1.5", "human.mind_change_rate: must be in [0.0, 1.0], got 1.5"),
-        ("human.mind_change_fraction=[0.8, 0.2]", "human.mind_change_fraction: must be [low, high]"),
-        ("human.mind_change_fraction=[0.0, 0.5]", "human.mind_change_fraction: must be [low, high]"),
+        (
+            "human.mind_change_fraction=[0.8, 0.2]",
+            "human.mind_change_fraction: must be [low, high]",
+        ),
+        (
+            "human.mind_change_fraction=[0.0, 0.5]",
+            "human.mind_change_fraction: must be [low, high]",
+        ),
         ("visualization.publish_period=0", "visualization.publish_period: must be positive"),
         ("supervisor.method=!TurnTaking {idle_patience: -1}", "method.idle_patience: must be in"),
         ("plant_config.contact_model=pointy", "plant_config.contact_model: Unknown contact_model"),
