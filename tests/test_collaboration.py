@@ -137,8 +137,12 @@ def test_the_run_summary_writes_summary_json_keys_in_order(tmp_path):
     head = ["method", "seed", "success", "T", "cubes_in_box", "cubes"]
     safety = ["safety_violations", "unbraked_violations", "min_surface_separation"]
     safety += ["min_moving_separation", "slowed_share", "stopped_share"]
-    tail = ["conflicts", "box_conflicts", "min_separation", *safety, "sim_time", "wall_time"]
-    keys = head + fluency + ["robot_cycles", "human_cycles"] + tail + ["real_time_factor"]
+    waiting = ["RI_with_waiting", "HI_with_waiting", "RI_total_with_waiting"]
+    waiting += ["HI_total_with_waiting", "R_IDLE_with_waiting", "H_IDLE_with_waiting"]
+    cycles = ["robot_cycles", "human_cycles", *waiting, "robot_idle_at_reach_onset"]
+    counts = ["conflicts", "box_conflicts", "retargets", "mind_changes"]
+    tail = [*counts, "min_separation", *safety, "sim_time", "wall_time"]
+    keys = head + fluency + cycles + tail + ["real_time_factor"]
     assert list(done.to_dict()) == keys + ["phases", "waiting"]
     assert done.to_dict()["real_time_factor"] == 3.0 and done.to_dict()["T"] == 1.0
     done.run, done.layout_seed = 2, 5

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from diagrams import adapters, human_side, layout
-from diagrams.collaboration import scenario_sha256
+from diagrams.collaboration import scenario_sha256, simulate
 from diagrams.scenario import Scenario, load_scenario
 
 
@@ -49,3 +49,17 @@ def test_the_fast_robot_variant_differs_only_in_the_robots_speed(contested):
     fast.robot.tcp_speed, fast.robot.tcp_acceleration = 1.0, 4.5
     assert scenario_sha256(fast) == scenario_sha256(contested)
     assert adapters.human_behaviour(fast) == adapters.human_behaviour(contested)
+
+
+def test_a_run_summary_counts_mind_changes_apart_from_retargets():
+    scenario = load_scenario(
+        "scenarios/test_collab_6.yaml",
+        ["human.mind_change_rate=1.0", "human.mind_change_fraction=[0.2, 0.2]"],
+    )
+    summary = simulate(scenario, duration=3.0).summary()
+    # Every reach changes target a fifth of the way: by 3 s the first reach (after its looks)
+    # has changed once; the robot has taken no cube of the person's.
+    assert summary["mind_changes"] == 1 and summary["retargets"] == 0
+    solo = load_scenario("scenarios/test_solo_robot_6.yaml")
+    solo_summary = simulate(solo, duration=0.5).summary()
+    assert solo_summary["mind_changes"] is None and solo_summary["retargets"] is None
