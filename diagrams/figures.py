@@ -18,7 +18,7 @@ import math
 from pathlib import Path
 
 from diagrams.outputs import atomic_path
-from diagrams.table import metric, succeeded
+from diagrams.table import metric, ordered, succeeded
 
 PHASE_COLOURS = {  # the paper's reach / transport / retreat colour code; grasp and release thin
     "reach": "#4C72B0",
@@ -161,7 +161,7 @@ def _label_fits(ax, fig, text: str, width_s: float) -> bool:
 def _draw_phase_diagram(summaries: dict[str, list[dict]], plt):
     from matplotlib.patches import Patch
 
-    methods = list(summaries)
+    methods = ordered(summaries)  # the table's column order
     best = {m: best_run(summaries[m]) for m in methods}
     counts = {m: sum(1 for s in summaries[m] if s) for m in methods}
     spans = {m: _origin_and_end(s) if s else (0.0, 0.0) for m, s in best.items()}

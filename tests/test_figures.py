@@ -181,3 +181,13 @@ def test_the_duration_table_has_each_agents_means_and_waiting():
     old = _run(0, 7.5, waits=False)  # a summary from before waiting was recorded
     assert math.isnan(figures.waiting_total(old, "human"))
     assert figures.duration_rows({"intent": old})[1][0][6] == "n/a"
+
+
+def test_rows_follow_the_tables_method_order_and_name_the_oracle_an_upper_bound():
+    summaries = {m: [_run(0, 7.5)] for m in ("oracle", "intent", "phase_only", "solo_robot")}
+    fig = _figure(summaries)
+    titles = [ax.get_title(loc="left") for ax in fig.axes if ax.get_title(loc="left")]
+    assert [t.split(":")[0] for t in titles[:4]] == [
+        "solo robot", "phase-only", "intent", "oracle (upper bound)"
+    ]  # fmt: skip
+    plt.close(fig)
