@@ -60,6 +60,7 @@ METRICS = [
     ("R_IDLE_with_waiting", "R-IDLE, waiting as idle (share of T)", ".3f"),
     ("C_ACT", "C-ACT (share of T)", ".3f"),
     ("robot_idle_at_reach_onset", "share of the person's reach onsets, robot idle", ".3f"),
+    ("robot_starts_in_human_reach", "share of robot cycles started in a human reach", ".3f"),
     ("F_DEL", "F-DEL (share of T)", ".3f"),
     ("conflicts", "same-cube conflicts", ".2f"),
     ("box_conflicts", "box conflicts", ".2f"),

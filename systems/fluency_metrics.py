@@ -36,7 +36,9 @@ Definitions, fixed here so every method is scored the same way:
 * ``robot_idle_at_reach_onset``: the share of the person's reach onsets (the first reach of each
   of its cycles in the window) at which the robot is idle (its phase ``idle``, or not recorded):
   how often the robot has nothing under way when a prediction could start it; None without a
-  human reach.
+  human reach. ``robot_starts_in_human_reach``: the share of the robot's cycle starts that fall
+  in a reach of the person's (when only a prediction of the person's target tells the robot
+  which cubes are safe); None without a robot cycle.
 
 Every figure is a float or None, never NaN, so the dictionary goes into ``summary.json`` as is.
 The numerical core is plain Python on the phase lists; no Drake needed.
@@ -84,6 +86,7 @@ class FluencyMetrics:
     R_IDLE_with_waiting: float | None = None
     H_IDLE_with_waiting: float | None = None
     robot_idle_at_reach_onset: float | None = None
+    robot_starts_in_human_reach: float | None = None
 
     def as_dict(self) -> dict[str, float | None]:
         return dc.asdict(self)
@@ -223,6 +226,7 @@ def fluency_metrics(
 
     onsets = reach_onsets(human, t0, t1)
     robot_idle = [_phase_at(robot, t) == _IDLE for t in onsets]
+    in_reach = [_phase_at(human, c.start) == _REACH for c in robot_cycles if t0 <= c.start < t1]
 
     delays = []
     for own, other in ((robot_cycles, human_cycles), (human_cycles, robot_cycles)):
@@ -251,4 +255,5 @@ def fluency_metrics(
         R_IDLE_with_waiting=ri_total_w / T,
         H_IDLE_with_waiting=hi_total_w / T,
         robot_idle_at_reach_onset=sum(robot_idle) / len(robot_idle) if robot_idle else None,
+        robot_starts_in_human_reach=sum(in_reach) / len(in_reach) if in_reach else None,
     )

@@ -140,6 +140,7 @@ def test_the_run_summary_writes_summary_json_keys_in_order(tmp_path):
     waiting = ["RI_with_waiting", "HI_with_waiting", "RI_total_with_waiting"]
     waiting += ["HI_total_with_waiting", "R_IDLE_with_waiting", "H_IDLE_with_waiting"]
     cycles = ["robot_cycles", "human_cycles", *waiting, "robot_idle_at_reach_onset"]
+    cycles += ["robot_starts_in_human_reach"]
     counts = ["conflicts", "box_conflicts", "retargets", "mind_changes"]
     tail = [*counts, "min_separation", *safety, "sim_time", "wall_time"]
     keys = head + fluency + cycles + tail + ["real_time_factor"]

@@ -1,6 +1,6 @@
 """The contested scenes: 16 cubes clustered between the agents on every seeded layout, a person
 choosing nearly uniformly and changing its mind, and the fast-robot variant differing only in
-the robot's speed."""
+the robot's and the person's speeds."""
 
 import dataclasses as dc
 
@@ -43,10 +43,14 @@ def test_the_person_chooses_nearly_uniformly_and_changes_its_mind(contested):
     assert core.behaviour.robot_clearance == 0.12
 
 
-def test_the_fast_robot_variant_differs_only_in_the_robots_speed(contested):
+def test_the_fast_robot_variant_differs_only_in_the_robots_and_the_persons_speeds(contested):
     fast = load_scenario("scenarios/contested_fast_robot.yaml")
     assert (fast.robot.tcp_speed, fast.robot.tcp_acceleration) == (2.0, 9.0)
+    slow = adapters.human_behaviour(fast)
+    assert slow.reach.duration_range == pytest.approx((0.9, 1.65))
+    assert slow.carry.duration_range == pytest.approx((0.75, 1.5))
     fast.robot.tcp_speed, fast.robot.tcp_acceleration = 1.0, 4.5
+    fast.human.movement_time_scale = 1.0
     assert scenario_sha256(fast) == scenario_sha256(contested)
     assert adapters.human_behaviour(fast) == adapters.human_behaviour(contested)
 

@@ -179,3 +179,18 @@ def test_robot_idle_at_the_persons_reach_onsets():
     # No human reach (solo robot): undefined.
     solo = {"human": [["idle", 0.0, 9.5, -1]], "robot": agent_log([0.0], ROBOT, 9.5)}
     assert fluency_metrics(solo, 0.0, 9.5).robot_idle_at_reach_onset is None
+
+
+def test_robot_cycle_starts_inside_the_persons_reaches():
+    # The person reaches 0-0.8 and 4.3-5.1 (retreats 2.2-3.0 and 6.5-7.3); the robot's 2 s
+    # cycles start at 0.4 (in the first reach), 2.5 (in the retreat) and 4.5 (in the second
+    # reach): 2 of 3.
+    phases = {
+        "human": agent_log([0.0, 4.3], HUMAN, 8.0),
+        "robot": agent_log([0.4, 2.5, 4.5], (0.6, 0.2, 0.8, 0.2, 0.2), 8.0),
+    }
+    m = fluency_metrics(phases, 0.0, 8.0)
+    assert m.robot_cycles == 3.0
+    assert m.robot_starts_in_human_reach == pytest.approx(2 / 3)
+    solo = {"human": agent_log([0.0], HUMAN, 3.0), "robot": [["idle", 0.0, 3.0, -1]]}
+    assert fluency_metrics(solo, 0.0, 3.0).robot_starts_in_human_reach is None
