@@ -170,12 +170,12 @@ class HumanConfig:
     # choice weights), and when: a fraction of the reach's duration, uniform in [low, high] (no
     # published figure: a parameter to sweep; 0 never).
     mind_change_rate: float = 0.0
-    # The person's reach, transport and retreat durations times this (1: the human-like family
-    # of systems/human_reach.py; above 1 a slower person).
-    movement_time_scale: float = 1.0
     mind_change_fraction: list[float] = dc.field(
         default_factory=lambda: [0.2, 0.8], metadata=_shape(2)
     )
+    # The person's reach, transport and retreat durations times this (1: the human-like family
+    # of systems/human_reach.py; above 1 a slower person).
+    movement_time_scale: float = 1.0
 
 
 @dc.dataclass
