@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from diagrams.layout import reach_grid
-from diagrams.scenario import Intent, Scenario, TurnTaking
+from diagrams.scenario import Intent, Oracle, PhaseOnly, Scenario, TurnTaking
 from models.scene_models import BOX_WALL
 from systems.anticipation_supervisor import INTENT, TURN_TAKING, SupervisorParams
 from systems.gaze_behaviour import GazeBehaviour
@@ -148,18 +148,21 @@ def motion_limits(scenario: Scenario) -> MotionLimits:
     )
 
 
-# The anticipation supervisor's rule for each scenario method it runs.
-_SUPERVISOR_RULES = {TurnTaking: TURN_TAKING, Intent: INTENT}
+# The anticipation supervisor's rule for each scenario method it runs (phase_only and oracle:
+# the intent rules on another posterior).
+_SUPERVISOR_RULES = {TurnTaking: TURN_TAKING, Intent: INTENT, PhaseOnly: INTENT, Oracle: INTENT}
 
 
 def supervisor_params(scenario: Scenario) -> SupervisorParams:
-    """The anticipation supervisor's parameters from the scenario's ``TurnTaking`` or ``Intent``
-    method (each of its fields is the parameter of that name); a cube rests with its centre at
-    half its edge length."""
+    """The anticipation supervisor's parameters from the scenario's ``TurnTaking``, ``Intent``,
+    ``PhaseOnly`` or ``Oracle`` method (each of its fields is the parameter of that name); a
+    cube rests with its centre at half its edge length."""
     method = scenario.supervisor.method
     rule = _SUPERVISOR_RULES.get(type(method))
     if rule is None:
-        raise ValueError(f"not a TurnTaking or Intent method: {type(method).__name__}")
+        raise ValueError(
+            f"not a TurnTaking, Intent, PhaseOnly or Oracle method: {type(method).__name__}"
+        )
     return SupervisorParams(method=rule, rest_z=scenario.scene.cube_size / 2, **dc.asdict(method))
 
 

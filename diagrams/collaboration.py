@@ -221,6 +221,7 @@ class RunSummary:
     fluency: FluencyMetrics | None = None  # its T is not written: the logger's (rounded) T is
     conflicts: int = 0
     box_conflicts: int = 0
+    aborts: int = 0  # ABORT commands the anticipation supervisor sent (0 without one)
     min_separation: float | None = None
     # Speed and separation monitoring (systems/safety_monitor.py), None without a monitor:
     # ticks with the robot moving nearer than S_p (and of those, the ones with no slowing down
@@ -266,6 +267,7 @@ class RunSummary:
                 **fluency,
                 conflicts=self.conflicts,
                 box_conflicts=self.box_conflicts,
+                aborts=self.aborts,
                 min_separation=self.min_separation,
                 safety_violations=self.safety_violations,
                 unbraked_violations=self.unbraked_violations,
@@ -314,6 +316,7 @@ class SimulationResult:
     log: TaskLog | None = None  # the task logger's record
     safety: SafetyLog | None = None  # the safety monitor's figures
     scenario_sha256: str | None = None  # the simulated scenario's (:func:`scenario_sha256`)
+    aborts: int = 0  # the anticipation supervisor's ABORT commands (0 without one)
 
     @property
     def real_time_factor(self) -> float:
@@ -344,6 +347,7 @@ class SimulationResult:
             fluency=self.metrics(),
             conflicts=0 if log is None else log.conflicts,
             box_conflicts=0 if log is None else log.box_conflicts,
+            aborts=self.aborts,
             min_separation=None if log is None else log.min_separation,
             sim_time=self.sim_time,
             wall_time=self.wall_time,
@@ -443,6 +447,7 @@ def simulate(
         log=logger.read(logger_context),
         safety=_safety_log(built, context),
         scenario_sha256=scenario_sha256(scenario),
+        aborts=_aborts(built, context),
     )
     if before_replay is not None:
         before_replay(result)
@@ -453,6 +458,13 @@ def simulate(
         # The overlay's legend goes into the replay (Meshcat draws no text).
         Path(html).write_text(replay if built.inference is None else with_legend(replay))
     return result
+
+
+def _aborts(built: CollaborationDiagram, context) -> int:
+    """The anticipation supervisor's abort count, 0 where the method has none."""
+    if built.supervisor is None:
+        return 0
+    return built.supervisor.aborts(built.supervisor.GetMyContextFromRoot(context))
 
 
 def _safety_log(built: CollaborationDiagram, context) -> SafetyLog | None:

@@ -13,7 +13,11 @@ both agents onto the scene (:mod:`diagrams.scene`) and returns a :class:`MethodW
 * ``solo_human``: the simulated person packs every cube while the robot holds home;
 * ``turn_taking`` and ``intent``: both pack together, the robot's anticipation supervisor
   deciding from what a real robot would measure (``intent`` with the prior and the ABC
-  estimator).
+  estimator);
+* ``phase_only``: the intent supervisor on a uniform posterior over the cubes on the table (its
+  rules without prediction; no estimator);
+* ``oracle``: the intent supervisor on the simulated person's committed cube (ground truth, as a
+  one-hot posterior): an upper bound, not a method a real robot can run.
 
 Both arms are position-controlled through the plant's PD (``<drake:controller_gains>`` in their
 URDFs).
@@ -32,11 +36,22 @@ from pydrake.trajectories import PiecewisePolynomial
 from diagrams import adapters, human_side
 from diagrams.adapters import grid_abc_for, prior_params
 from diagrams.layout import robot_base_pose
-from diagrams.scenario import Hold, Intent, Scenario, Scripted, SoloHuman, SoloRobot, TurnTaking
+from diagrams.scenario import (
+    Hold,
+    Intent,
+    Oracle,
+    PhaseOnly,
+    Scenario,
+    Scripted,
+    SoloHuman,
+    SoloRobot,
+    TurnTaking,
+)
 from diagrams.scene import SceneHandles, cube_poses_port
 from systems import packing_task
 from systems.abc_intent_estimator import AbcIntentEstimator
 from systems.anticipation_supervisor import AnticipationSupervisor
+from systems.baseline_posteriors import OraclePosterior, UniformPosterior
 from systems.prior_mixture import PriorMixture
 from systems.solo_robot_supervisor import SoloRobotSupervisor
 from systems.ur5e_differential_ik import Ur5eDifferentialIk
@@ -60,7 +75,7 @@ class MethodWiring:
     human: human_side.HumanHandles | None = None  # the simulated person, where there is one
     perception: human_side.PerceptionPorts | None = None
     segmenter: object | None = None  # the PhaseSegmenter on the mocap stream
-    supervisor: AnticipationSupervisor | None = None  # turn_taking, intent
+    supervisor: AnticipationSupervisor | None = None  # turn_taking, intent, phase_only, oracle
     inference: IntentHandles | None = None  # intent
 
 
@@ -251,15 +266,18 @@ def collaborate(
     handles: SceneHandles,
     scenario: Scenario,
     attachment,
-    infer: bool,
+    posterior: str | None,
     inference_builder=None,
 ) -> MethodWiring:
-    """The ``TurnTaking`` and ``Intent`` methods: both agents pack the cubes together.
+    """The collaborative methods: both agents pack the cubes together.
 
-    perception -> (``infer``: PriorMixture -> AbcIntentEstimator) -> AnticipationSupervisor ->
-    Ur5eDifferentialIk, with the phase segmenter on the mocap stream; the supervisor sees only
-    the measurements, the estimated phase and (``infer``) the posterior, never the person's
-    ground truth.
+    perception -> (the posterior) -> AnticipationSupervisor -> Ur5eDifferentialIk, with the
+    phase segmenter on the mocap stream. ``posterior``: None (``turn_taking``: none), ``"abc"``
+    (``intent``: PriorMixture -> AbcIntentEstimator), ``"uniform"`` (``phase_only``:
+    :class:`~systems.baseline_posteriors.UniformPosterior` on the measured cubes) or
+    ``"oracle"`` (:class:`~systems.baseline_posteriors.OraclePosterior` on the person's
+    committed cube). The supervisor sees only the measurements, the estimated phase and the
+    posterior; only the oracle's posterior is the person's ground truth.
     """
     n = len(handles.cube_bodies)
     cube_port = cube_poses_port(builder, handles)
@@ -280,10 +298,33 @@ def collaborate(
             scenario.robot.control_period,
         ),
     )
-    add = add_inference if inference_builder is None else inference_builder
-    inference = (
-        add(builder, handles, scenario, perception, segmenter, supervisor) if infer else None
-    )
+    inference = None
+    if posterior == "abc":
+        add = add_inference if inference_builder is None else inference_builder
+        inference = add(builder, handles, scenario, perception, segmenter, supervisor)
+    elif posterior == "uniform":
+        prm = supervisor.params
+        uniform = builder.AddNamedSystem(
+            "uniform_posterior",
+            UniformPosterior(
+                n, adapters.box_region(scenario), prm.rest_z, prm.lift_tolerance, prm.min_confidence
+            ),
+        )
+        builder.Connect(perception.object_positions, uniform.GetInputPort("object_positions"))
+        builder.Connect(perception.object_confidence, uniform.GetInputPort("object_confidence"))
+        builder.Connect(
+            uniform.GetOutputPort("object_probabilities"),
+            supervisor.GetInputPort("object_probabilities"),
+        )
+    elif posterior == "oracle":
+        oracle = builder.AddNamedSystem("oracle_posterior", OraclePosterior(n))
+        builder.Connect(human.committed_cube, oracle.GetInputPort("committed_cube"))
+        builder.Connect(
+            oracle.GetOutputPort("object_probabilities"),
+            supervisor.GetInputPort("object_probabilities"),
+        )
+    elif posterior is not None:
+        raise ValueError(f"unknown posterior {posterior!r}")
     builder.Connect(segmenter.GetOutputPort("phase"), supervisor.GetInputPort("human_phase"))
     builder.Connect(
         segmenter.GetOutputPort("phase_start"), supervisor.GetInputPort("human_phase_start")
@@ -372,7 +413,22 @@ def turn_taking(
     builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment
 ) -> MethodWiring:
     """The ``TurnTaking`` method: :func:`collaborate` without the inference."""
-    return collaborate(builder, handles, scenario, attachment, infer=False)
+    return collaborate(builder, handles, scenario, attachment, None)
+
+
+def phase_only(
+    builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment
+) -> MethodWiring:
+    """The ``PhaseOnly`` method: :func:`collaborate` with a uniform posterior (no estimator)."""
+    return collaborate(builder, handles, scenario, attachment, "uniform")
+
+
+def oracle(
+    builder: DiagramBuilder, handles: SceneHandles, scenario: Scenario, attachment
+) -> MethodWiring:
+    """The ``Oracle`` method: :func:`collaborate` with the person's committed cube as the
+    posterior (ground truth: an upper bound)."""
+    return collaborate(builder, handles, scenario, attachment, "oracle")
 
 
 def intent(
@@ -384,7 +440,7 @@ def intent(
 ) -> MethodWiring:
     """The ``Intent`` method: :func:`collaborate` with the prior and the ABC estimator
     (``inference_builder``: in process by default, see :func:`add_inference`)."""
-    return collaborate(builder, handles, scenario, attachment, True, inference_builder)
+    return collaborate(builder, handles, scenario, attachment, "abc", inference_builder)
 
 
 def method_name(method) -> str:
@@ -416,6 +472,8 @@ METHODS: dict[type, MethodSpec] = {
         MethodSpec(SoloHuman, solo_human),
         MethodSpec(TurnTaking, turn_taking),
         MethodSpec(Intent, intent),
+        MethodSpec(PhaseOnly, phase_only),
+        MethodSpec(Oracle, oracle),
     ]
 }
 

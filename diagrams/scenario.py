@@ -422,10 +422,10 @@ class TurnTaking:
 
 
 @dc.dataclass
-class Intent:
-    """The robot starts its reach during the human's reach once the posterior puts a cube away
-    from the human's likely target, and carries it into the box only while the human is not
-    grasping, transporting or releasing (``systems/anticipation_supervisor.py``)."""
+class IntentRules:
+    """The intent supervisor's rules and thresholds (``systems/anticipation_supervisor.py``),
+    shared by ``Intent``, ``PhaseOnly`` and ``Oracle``, which differ only in the target
+    probabilities the rules read."""
 
     # A cube is safe to take when the target probability of it and of every cube within
     # conflict_distance of it sums below this (16 cubes under a flat posterior: 0.06 each).
@@ -440,6 +440,30 @@ class Intent:
     idle_patience: float = 1.0
     # How many times one cube may be commanded before the robot gives it up.
     max_attempts: int = 3
+    # The box gate: false, the robot carries its cube into the box whenever the human is not
+    # grasping, transporting or releasing; true (the paper's), only once the human retreats or
+    # is idle at home.
+    strict_box_gate: bool = False
+
+
+@dc.dataclass
+class Intent(IntentRules):
+    """The robot starts its reach during the human's reach once the posterior puts a cube away
+    from the human's likely target, and carries it into the box only while the box gate allows
+    (``systems/anticipation_supervisor.py``)."""
+
+
+@dc.dataclass
+class PhaseOnly(IntentRules):
+    """The intent supervisor's rules on an uninformative posterior (uniform over the cubes on
+    the table): the same rules without prediction, and no estimator."""
+
+
+@dc.dataclass
+class Oracle(IntentRules):
+    """The intent supervisor's rules on the simulated person's committed cube (ground truth, as
+    a one-hot posterior): an upper bound on what prediction can give, not a method a real robot
+    can run."""
 
 
 # The supervisor's methods (a tagged union: ``method: !Intent {threshold: 0.05}``).
@@ -450,6 +474,8 @@ SupervisorMethod = typing.Union[  # noqa: UP007 (Drake's YAML needs typing.Union
     SoloHuman,
     TurnTaking,
     Intent,
+    PhaseOnly,
+    Oracle,
 ]
 
 
@@ -1278,16 +1304,16 @@ def _validate_estimator(est: EstimatorConfig, errors: list[str]) -> None:
 
 def _validate_supervisor(method, cube_count: int, errors: list[str]) -> None:
     where = "supervisor.method"
-    if isinstance(method, SoloRobot | TurnTaking | Intent):
+    if isinstance(method, SoloRobot | TurnTaking | IntentRules):
         _require(
             errors,
             method.max_attempts >= 1,
             f"{where}.max_attempts",
             f"must be at least 1, got {method.max_attempts}",
         )
-    if isinstance(method, TurnTaking | Intent):
+    if isinstance(method, TurnTaking | IntentRules):
         _within(errors, f"{where}.idle_patience", method.idle_patience, 0.0, 60.0)
-    if isinstance(method, Intent):
+    if isinstance(method, IntentRules):
         _within(errors, f"{where}.threshold", method.threshold, 0.0, 1.0)
         _within(errors, f"{where}.likely_threshold", method.likely_threshold, 0.0, 1.0)
         _within(errors, f"{where}.conflict_distance", method.conflict_distance, 0.0, 0.5)

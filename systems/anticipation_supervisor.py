@@ -36,9 +36,12 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   every candidate); the transport into the box stays gated (below).
 
 It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
-it sends ``PICK_AND_PLACE`` as soon as the estimated human phase is none of ``GRASP``,
-``TRANSPORT``, ``RELEASE`` (a rule on the current state, evaluated every period, so it never
-waits for an event that might not come). If, while the human reaches, the risk of the robot's
+it sends ``PICK_AND_PLACE`` as soon as the box gate opens (a rule on the current state,
+evaluated every period, so it never waits for an event that might not come): with the
+permissive gate (``strict_box_gate`` false) when the estimated human phase is none of
+``GRASP``, ``TRANSPORT``, ``RELEASE``; with the strict gate (the paper's: the robot's transport
+waits for the human's retreat) only when it is ``RETREAT`` or ``IDLE`` (at home), so not
+during the human's reach either, whose next stop is the box. If, while the human reaches, the risk of the robot's
 cube rises above ``likely_threshold`` before the robot's grasp has closed, it sends ``ABORT``
 and chooses again once the robot is back home (before a human reach the probabilities are only
 the prior, which the choice has already accounted for).
@@ -49,6 +52,9 @@ person waits for it. When the robot's speed scale has been below :data:`YIELD_SC
 ``yield_after`` s on end before its grasp has closed (in
 ``reach`` or ``place``), the supervisor sends ``ABORT`` and chooses again once the robot is back
 home; after ``max_attempts`` commands a cube is left to the person.
+
+**Aborts.** Every ``ABORT`` sent (a cube become likely, or a yield) is counted in the state and
+given on the ``aborts`` output.
 
 **Handshake** (as :class:`~systems.solo_robot_supervisor.SoloRobotSupervisor`): a command is
 accepted when the robot's status names its cube and is not done; the cycle is over when the
@@ -71,7 +77,8 @@ States (``mode``), with the command each sends:
  ``abort``   ``ABORT``            the robot is done (``wait``); it holds after all (``hold``)
 ==========  ===================  ==============================================================
 
-The state is one discrete vector ``[mode, action, cube, accepted, attempts per cube (N)]``. The
+The state is one discrete vector ``[mode, action, cube, accepted, attempts per cube (N),
+stopped since (-1: moving), aborts]``. The
 numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates` and
 :func:`choose_farthest`); :class:`AnticipationSupervisor` wraps it.
 
@@ -89,6 +96,7 @@ numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates`
     output_ports:
     - task_command          (2: [action, cube])
     - chosen_cube           (1: the cube of the cycle in progress, or -1)
+    - aborts                (1: how many ABORT commands were sent)
 """
 
 from __future__ import annotations
@@ -110,11 +118,14 @@ METHODS = (TURN_TAKING, INTENT)
 W_WAIT, W_REACH, W_HOLD, W_PLACE, W_ABORT = range(5)
 MODE_NAMES = ("wait", "reach", "hold", "place", "abort")
 
-# State layout: [mode, action, cube, accepted, attempts per cube (N), stopped since (-1: moving)].
+# State layout: [mode, action, cube, accepted, attempts per cube (N), stopped since (-1: moving),
+# aborts].
 _MODE, _ACTION, _CUBE, _ACCEPTED = range(4)
 _ATTEMPTS = 4
 
 _BUSY_HUMAN = frozenset({task.GRASP, task.TRANSPORT, task.RELEASE})
+# The strict box gate opens only in these human phases (the human has left the box, or is home).
+_BOX_FREE_STRICT = frozenset({task.RETREAT, task.IDLE})
 
 #: A speed scale below this counts as held at the safety stop: the robot creeping towards a
 #: still hand's protective distance never gets there.
@@ -141,6 +152,7 @@ class SupervisorParams:
     lift_tolerance: float = 0.02  # m above rest_z: higher is held or lifted
     min_confidence: float = 0.5  # detections below this confidence are not used
     yield_after: float = 3.0  # s stopped by the safety monitor before the grasp: give the cube up
+    strict_box_gate: bool = False  # True: into the box only once the human retreats or is idle
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -270,7 +282,18 @@ class SupervisorCore:
         self.params = params
 
     def initial_state(self) -> np.ndarray:
-        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n), [-1.0]])
+        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n), [-1.0, 0.0]])
+
+    @staticmethod
+    def aborts(x: np.ndarray) -> int:
+        """How many ``ABORT`` commands state ``x`` has sent."""
+        return int(x[-1])
+
+    def box_open(self, human_phase: int) -> bool:
+        """Whether the box gate lets the robot carry its cube into the box now."""
+        if self.params.strict_box_gate:
+            return human_phase in _BOX_FREE_STRICT
+        return human_phase not in _BUSY_HUMAN
 
     @staticmethod
     def command(x: np.ndarray) -> np.ndarray:
@@ -373,7 +396,7 @@ class SupervisorCore:
                 and held != cube
                 and (self.should_abort(obs, cube) or stopped >= self.params.yield_after - 1e-9)
             ):
-                x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+                self._abort(x)
         elif mode == W_HOLD:
             if done:
                 self._end(x)
@@ -388,7 +411,7 @@ class SupervisorCore:
                 and held != cube
                 and stopped >= self.params.yield_after - 1e-9
             ):
-                x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+                self._abort(x)
         elif mode == W_ABORT:
             if done:
                 self._end(x)
@@ -397,10 +420,14 @@ class SupervisorCore:
                 self._release_if_allowed(x, obs)
         return x
 
-    @staticmethod
-    def _release_if_allowed(x: np.ndarray, obs: Observation) -> None:
-        if obs.human_phase not in _BUSY_HUMAN:
+    def _release_if_allowed(self, x: np.ndarray, obs: Observation) -> None:
+        if self.box_open(obs.human_phase):
             x[_MODE], x[_ACTION] = W_PLACE, task.PICK_AND_PLACE
+
+    @staticmethod
+    def _abort(x: np.ndarray) -> None:
+        x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+        x[-1] += 1
 
     def _stopped_for(self, x: np.ndarray, obs: Observation) -> float:
         """How long the safety monitor has held the robot stopped or creeping (its speed scale
@@ -468,6 +495,12 @@ class AnticipationSupervisor(LeafSystem):
             lambda context, out: out.SetAtIndex(0, self.core.chosen(self._x(context))),
             xd,
         )
+        self.DeclareVectorOutputPort(
+            "aborts",
+            BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, self.core.aborts(self._x(context))),
+            xd,
+        )
 
     @property
     def params(self) -> SupervisorParams:
@@ -479,6 +512,10 @@ class AnticipationSupervisor(LeafSystem):
     def mode(self, context) -> str:
         """The current state's name (``wait``, ``reach``, ``hold``, ``place``, ``abort``)."""
         return self.core.mode(self._x(context))
+
+    def aborts(self, context) -> int:
+        """How many ``ABORT`` commands have been sent."""
+        return self.core.aborts(self._x(context))
 
     def attempts(self, context) -> np.ndarray:
         """How many times each cube has been commanded."""

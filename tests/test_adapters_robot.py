@@ -9,6 +9,8 @@ from diagrams import adapters
 from diagrams.scenario import (
     Hold,
     Intent,
+    Oracle,
+    PhaseOnly,
     RobotConfig,
     Scenario,
     SoloRobot,
@@ -44,8 +46,18 @@ def test_supervisor_parameters_follow_the_scenario_method_and_the_cube_size():
     assert prm.max_attempts == 2 and prm.rest_z == pytest.approx(0.025)
     turn = adapters.supervisor_params(_with(TurnTaking(idle_patience=2.5, max_attempts=4)))
     assert (turn.method, turn.idle_patience, turn.max_attempts) == ("turn_taking", 2.5, 4)
-    with pytest.raises(ValueError, match="not a TurnTaking or Intent method: Hold"):
+    with pytest.raises(
+        ValueError, match="not a TurnTaking, Intent, PhaseOnly or Oracle method: Hold"
+    ):
         adapters.supervisor_params(_with(Hold()))
+
+
+def test_phase_only_and_oracle_run_the_intent_rules_with_their_own_fields():
+    assert adapters.supervisor_params(_with(PhaseOnly())) == SupervisorParams()
+    assert adapters.supervisor_params(_with(Oracle())) == SupervisorParams()
+    prm = adapters.supervisor_params(_with(Oracle(threshold=0.1, strict_box_gate=True)))
+    assert (prm.method, prm.threshold, prm.strict_box_gate) == ("intent", 0.1, True)
+    assert adapters.supervisor_params(_with(PhaseOnly(idle_patience=2.0))).idle_patience == 2.0
 
 
 def test_motion_limits_defaults_are_the_default_robot():

@@ -519,3 +519,71 @@ def test_no_yield_once_the_grasp_has_closed():
     h.tick()
     h.set(status=_holding(0), scale=0.0)  # stopped while carrying: it carries on once free
     assert h.tick(100) == (task.PICK_AND_PLACE, 0)
+
+
+# ------------------------------------------------------------------- box gate and aborts
+
+
+def _holding_harness(strict):
+    """An intent supervisor whose robot holds c3, lifted, waiting for the box."""
+    h = Harness("intent", strict_box_gate=strict)
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    assert h.tick() == (task.PICK, 3)
+    h.set(status=_reaching(3))
+    h.tick()
+    h.set(status=_holding(3), phase=task.GRASP)
+    assert h.tick() == (task.PICK, 3) and h.sys.mode(h.ctx) == "hold"
+    return h
+
+
+def test_the_box_gate_of_the_core_per_human_phase():
+    permissive = SupervisorCore(N, BASE, SupervisorParams())
+    strict = SupervisorCore(N, BASE, SupervisorParams(strict_box_gate=True))
+    phases = [task.IDLE, task.REACH, task.GRASP, task.TRANSPORT, task.RELEASE, task.RETREAT, -1]
+    assert [permissive.box_open(p) for p in phases] == [1, 1, 0, 0, 0, 1, 1]
+    assert [strict.box_open(p) for p in phases] == [1, 0, 0, 0, 0, 1, 0]
+
+
+def test_the_permissive_gate_places_during_the_next_human_reach():
+    h = _holding_harness(strict=False)
+    h.set(phase=task.REACH, phase_start=h.t, probabilities=FOCUSED)
+    assert h.tick() == (task.PICK_AND_PLACE, 3)
+
+
+def test_the_strict_gate_waits_through_the_reach_and_places_at_the_retreat():
+    h = _holding_harness(strict=True)
+    for phase in (task.TRANSPORT, task.RELEASE):
+        h.set(phase=phase)
+        assert h.tick(10) == (task.PICK, 3)
+    h.set(phase=task.REACH, phase_start=h.t, probabilities=FOCUSED)
+    assert h.tick(30) == (task.PICK, 3) and h.sys.mode(h.ctx) == "hold"
+    h.set(phase=task.RETREAT)
+    assert h.tick() == (task.PICK_AND_PLACE, 3)
+    # ... and, held again, it also goes while the human is idle at home.
+    g = _holding_harness(strict=True)
+    g.set(phase=task.IDLE, phase_start=g.t)
+    assert g.tick() == (task.PICK_AND_PLACE, 3)
+
+
+def test_aborts_are_counted_for_likely_cubes_and_yields_and_kept_per_context():
+    h = Harness("intent", yield_after=0.5)
+    assert h.sys.aborts(h.ctx) == 0
+    h.set(phase=task.REACH, probabilities=FOCUSED)
+    assert h.tick() == (task.PICK, 3)
+    h.set(status=_reaching(3))
+    h.tick()
+    h.set(probabilities=np.array([0.01, 0.40, 0.01, 0.45, 0.08, 0.05]))
+    assert h.tick() == (task.ABORT, 3)
+    assert h.tick(5) == (task.ABORT, 3)  # one abort, however long it lasts
+    assert h.sys.GetOutputPort("aborts").Eval(h.ctx)[0] == 1
+    h.set(status=task.idle_status(), probabilities=FLAT, phase=task.RETREAT)
+    h.tick()
+    assert h.tick() == (task.PICK, 0)
+    h.set(status=_reaching(0), scale=0.0)  # held at the safety stop: the yield is an abort too
+    h.tick(50)
+    assert h.tick() == (task.ABORT, 0)
+    assert h.sys.aborts(h.ctx) == 2
+    other = h.sys.CreateDefaultContext()
+    assert h.sys.aborts(other) == 0
+    h.sys.SetDefaultContext(h.ctx)
+    assert h.sys.aborts(h.ctx) == 0

@@ -16,7 +16,7 @@ from diagrams.collaboration import (
     SimulationResult,
     cube_poses,
 )
-from diagrams.scenario import SupervisorMethod, TurnTaking, load_scenario
+from diagrams.scenario import Oracle, PhaseOnly, SupervisorMethod, TurnTaking, load_scenario
 from models import human_model
 from systems.task_logger import TaskLog
 
@@ -102,7 +102,8 @@ def test_two_contexts_simulate_independently_and_reinitialising_reproduces():
 def test_the_registry_builds_every_method_of_the_scenario_union():
     assert list(methods.METHODS) == list(typing.get_args(SupervisorMethod))
     assert [spec.name for spec in methods.METHODS.values()] == [
-        "hold", "scripted", "solo_robot", "solo_human", "turn_taking", "intent",
+        "hold", "scripted", "solo_robot", "solo_human", "turn_taking", "intent", "phase_only",
+        "oracle",
     ]  # fmt: skip
     assert methods.spec_of(TurnTaking()).build is methods.turn_taking
     with pytest.raises(ValueError, match="no builder for the method str"):
@@ -119,6 +120,13 @@ def test_the_method_wiring_names_what_each_method_has():
     assert turn.controller is not None and turn.human is not None
     assert turn.diagram.HasSubsystemNamed("anticipation_supervisor")
     assert not turn.diagram.HasSubsystemNamed("abc_intent_estimator")
+    # phase_only and oracle: the intent rules on a uniform and a ground-truth posterior.
+    for method, name in ((PhaseOnly(), "uniform_posterior"), (Oracle(), "oracle_posterior")):
+        scenario.supervisor.method = method
+        built = MakeCollaborationDiagram(scenario)
+        assert built.supervisor.params.method == "intent" and built.inference is None
+        assert built.diagram.HasSubsystemNamed(name)
+        assert not built.diagram.HasSubsystemNamed("abc_intent_estimator")
 
 
 def _log(finished: bool) -> TaskLog:
@@ -137,7 +145,8 @@ def test_the_run_summary_writes_summary_json_keys_in_order(tmp_path):
     head = ["method", "seed", "success", "T", "cubes_in_box", "cubes"]
     safety = ["safety_violations", "unbraked_violations", "min_surface_separation"]
     safety += ["min_moving_separation", "slowed_share", "stopped_share"]
-    tail = ["conflicts", "box_conflicts", "min_separation", *safety, "sim_time", "wall_time"]
+    tail = ["conflicts", "box_conflicts", "aborts", "min_separation", *safety]
+    tail += ["sim_time", "wall_time"]
     keys = head + fluency + ["robot_cycles", "human_cycles"] + tail + ["real_time_factor"]
     assert list(done.to_dict()) == keys + ["phases", "waiting"]
     assert done.to_dict()["real_time_factor"] == 3.0 and done.to_dict()["T"] == 1.0

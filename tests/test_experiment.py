@@ -193,9 +193,8 @@ def test_dataset_on_ray_matches_the_process_pool(local_ray, tmp_path):
 
 
 def test_methods_are_found_by_their_snake_case_class_name(monkeypatch):
-    assert {"hold", "scripted", "solo_robot", "solo_human", "turn_taking", "intent"} == set(
-        ex.method_classes()
-    )
+    names = {"hold", "scripted", "solo_robot", "solo_human", "turn_taking", "intent"}
+    assert names | {"phase_only", "oracle"} == set(ex.method_classes())
     with pytest.raises(ScenarioError, match="unknown method.*nope.*solo_robot"):
         ex.check_methods(["solo_robot", "nope"])
 

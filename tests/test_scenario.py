@@ -1,16 +1,21 @@
 """Scenario loading: defaults, overrides, and one test per kind of bad input."""
 
+import dataclasses as dc
+
 import pytest
 
 from diagrams.scenario import (
     KERNELS,
     Hold,
     Intent,
+    Oracle,
+    PhaseOnly,
     Scenario,
     ScenarioError,
     Scripted,
     TurnTaking,
     load_scenario,
+    uses_estimator,
     validate_scenario,
 )
 from systems import grid_abc
@@ -50,6 +55,35 @@ def test_turn_taking_and_intent_methods_load_with_their_defaults_and_overrides(t
     assert method.threshold == pytest.approx(0.1)
     assert method.likely_threshold == pytest.approx(Intent().likely_threshold)
     assert method.conflict_distance == pytest.approx(0.10)
+
+
+def test_phase_only_and_oracle_have_the_intent_fields_and_need_no_estimator(tmp_path):
+    path = tmp_path / "s.yaml"
+    path.write_text("supervisor:\n  method: !PhaseOnly {threshold: 0.1}\n")
+    scenario = load_scenario(path)
+    method = scenario.supervisor.method
+    assert isinstance(method, PhaseOnly) and not isinstance(method, Intent)
+    assert method.threshold == pytest.approx(0.1) and method.strict_box_gate is False
+    assert not uses_estimator(scenario)
+    path.write_text("supervisor:\n  method: !Oracle {strict_box_gate: true}\n")
+    scenario = load_scenario(path)
+    assert isinstance(scenario.supervisor.method, Oracle) and not uses_estimator(scenario)
+    assert scenario.supervisor.method.strict_box_gate is True
+    fields = [f.name for f in dc.fields(Intent)]
+    assert fields == [f.name for f in dc.fields(PhaseOnly)] == [f.name for f in dc.fields(Oracle)]
+    assert "strict_box_gate" in fields
+
+
+def test_phase_only_and_oracle_values_are_checked_in_one_line(tmp_path):
+    message = _error(tmp_path, "supervisor:\n  method: !Oracle {idle_patience: -1}\n")
+    assert "supervisor.method.idle_patience: must be in" in message
+    assert len(message.splitlines()) == 1
+    text = "supervisor:\n  method: !PhaseOnly {threshold: 0.3, likely_threshold: 0.2}\n"
+    assert "supervisor.method.threshold: must not exceed" in _error(tmp_path, text)
+    message = _error(tmp_path, "supervisor:\n  method: !PhaseOnly {strict_box_gate: 3}\n")
+    assert "supervisor.method.strict_box_gate" in message and len(message.splitlines()) == 1
+    message = _error(tmp_path, "supervisor:\n  method: !Orakel {}\n")
+    assert "did you mean '!Oracle'?" in message
 
 
 def _error(tmp_path, text: str, overrides=()) -> str:
