@@ -46,6 +46,11 @@ cube rises above ``likely_threshold`` before the robot's grasp has closed, it se
 and chooses again once the robot is back home (before a human reach the probabilities are only
 the prior, which the choice has already accounted for).
 
+**Stale reach.** A person's reach takes about 1 s; an estimated ``REACH`` that has lasted longer
+than ``reach_timeout`` (a hand come to rest high, away from home, which the segmenter never
+ends, e.g. drawn back when nothing may be taken) is taken as ``IDLE`` from ``reach_timeout``
+after its start, so the idle rules (and their patience) apply and no abort follows from it.
+
 **Yield.** A hand resting by the robot's cube can hold the robot at the safety monitor's stop
 (``speed_scale`` 0, :mod:`systems.safety_monitor`), or creeping towards it, for good while the
 person waits for it. When the robot's speed scale has been below :data:`YIELD_SCALE` for
@@ -153,6 +158,7 @@ class SupervisorParams:
     min_confidence: float = 0.5  # detections below this confidence are not used
     yield_after: float = 3.0  # s stopped by the safety monitor before the grasp: give the cube up
     strict_box_gate: bool = False  # True: into the box only once the human retreats or is idle
+    reach_timeout: float = 3.0  # s: an estimated reach lasting longer is taken as idle
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -164,6 +170,8 @@ class SupervisorParams:
             )
         if self.conflict_distance < 0 or self.hand_clearance < 0:
             raise ValueError("conflict_distance and hand_clearance must be non-negative")
+        if not self.reach_timeout > 0:
+            raise ValueError(f"reach_timeout must be positive, got {self.reach_timeout}")
         if not self.yield_after > 0:
             raise ValueError(f"yield_after must be positive, got {self.yield_after}")
         if self.max_attempts < 1:
@@ -289,6 +297,14 @@ class SupervisorCore:
         """How many ``ABORT`` commands state ``x`` has sent."""
         return int(x[-1])
 
+    def human_phase(self, obs: Observation) -> tuple[int, float]:
+        """The human phase and its start as the rules use them: a reach older than
+        ``reach_timeout`` is idle from ``reach_timeout`` after its start."""
+        timeout = self.params.reach_timeout
+        if obs.human_phase == task.REACH and obs.t - obs.human_phase_start > timeout:
+            return task.IDLE, obs.human_phase_start + timeout
+        return obs.human_phase, obs.human_phase_start
+
     def box_open(self, human_phase: int) -> bool:
         """Whether the box gate lets the robot carry its cube into the box now."""
         if self.params.strict_box_gate:
@@ -313,9 +329,9 @@ class SupervisorCore:
     def choose(self, obs: Observation, attempts: np.ndarray) -> tuple[int, int] | None:
         """``(action, cube)`` to start a cycle with, or None to wait (the robot is idle)."""
         prm = self.params
-        phase = obs.human_phase
+        phase, phase_start = self.human_phase(obs)
         if prm.method == TURN_TAKING:  # the trigger first: the cubes only once it fires
-            waited = obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
+            waited = obs.t - phase_start >= prm.idle_patience - 1e-9
             if not (phase == task.RETREAT or (phase == task.IDLE and waited)):
                 return None
             cand = candidates(obs, attempts, prm)
@@ -344,9 +360,7 @@ class SupervisorCore:
             if np.any(unlikely):
                 lowest = unlikely & (r <= r[unlikely].min() + 1e-12)
                 return task.PICK, nearest_base(lowest, obs.positions, self.base_xy)
-            patient = (
-                phase == task.IDLE and obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
-            )
+            patient = phase == task.IDLE and obs.t - phase_start >= prm.idle_patience - 1e-9
             if not patient:
                 return None
         elif phase == task.REACH:
@@ -355,7 +369,7 @@ class SupervisorCore:
 
     def should_abort(self, obs: Observation, cube: int) -> bool:
         """Intent only: the human reaches and the robot's cube became likely."""
-        if self.params.method != INTENT or obs.human_phase != task.REACH:
+        if self.params.method != INTENT or self.human_phase(obs)[0] != task.REACH:
             return False
         if obs.probabilities is None:
             return False
@@ -421,7 +435,7 @@ class SupervisorCore:
         return x
 
     def _release_if_allowed(self, x: np.ndarray, obs: Observation) -> None:
-        if self.box_open(obs.human_phase):
+        if self.box_open(self.human_phase(obs)[0]):
             x[_MODE], x[_ACTION] = W_PLACE, task.PICK_AND_PLACE
 
     @staticmethod

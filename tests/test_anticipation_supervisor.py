@@ -587,3 +587,18 @@ def test_aborts_are_counted_for_likely_cubes_and_yields_and_kept_per_context():
     assert h.sys.aborts(other) == 0
     h.sys.SetDefaultContext(h.ctx)
     assert h.sys.aborts(h.ctx) == 0
+
+
+def test_a_reach_older_than_the_timeout_counts_as_idle_with_its_patience():
+    p = np.array([0.22, 0.22, 0.22, 0.22, 0.07, 0.05])  # every risk above 0.2
+    h = Harness("intent", idle_patience=0.5, reach_timeout=2.0)
+    h.set(phase=task.REACH, phase_start=0.0, probabilities=p)
+    # A reach waits while every cube is risky: up to 2 s as a reach, then 0.5 s of patience.
+    assert h.tick(249) == (task.NONE, -1)  # t = 2.49 s
+    assert h.tick() == (task.PICK, 0)  # t = 2.50 s
+    core = SupervisorCore(N, BASE, SupervisorParams(reach_timeout=2.0))
+    obs = h.sys.observation(h.ctx)
+    assert core.human_phase(obs) == (task.IDLE, 2.0)
+    # ... and a stale reach is no reason to abort.
+    h.set(status=_reaching(0), probabilities=np.array([0.9, 0.02, 0.02, 0.02, 0.02, 0.02]))
+    assert h.tick(10) == (task.PICK, 0)
