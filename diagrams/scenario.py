@@ -444,6 +444,10 @@ class IntentRules:
     # grasping, transporting or releasing; true (the paper's), only once the human retreats or
     # is idle at home.
     strict_box_gate: bool = False
+    # Among the safe cubes: false, the one farthest from the likely cubes; true, the one whose
+    # path from the robot's base keeps farthest from the hand's predicted path (hand to each
+    # cube, weighted by its target probability).
+    path_choice: bool = False
 
 
 @dc.dataclass

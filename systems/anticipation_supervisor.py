@@ -27,6 +27,12 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   among those, take the one farthest from every "likely" cube (probability above
   ``likely_threshold``: the max over candidates of the min distance to the likely cubes), or
   the one nearest the base when none is likely;
+* with ``path_choice``, the choice among the safe candidates is instead the one whose path
+  from the robot's base to it in the table plane stays farthest from the hand's predicted path:
+  the expected, over the target probabilities, distance between the segment base -> candidate
+  and the segment measured hand -> target (:func:`choose_path_clearance`; the target point
+  alone while the hand is a dropout); a robot passing far from the hand is slowed less by the
+  safety rule and meets the person's arm less;
 * during ``IDLE`` or ``RETREAT`` (the turn-taking trigger), prefer the same choice among
   candidates below ``threshold``; failing that, the lowest-risk candidate not above
   ``likely_threshold`` (ties: nearest the base); failing that, once the human has been idle for
@@ -159,6 +165,7 @@ class SupervisorParams:
     yield_after: float = 3.0  # s stopped by the safety monitor before the grasp: give the cube up
     strict_box_gate: bool = False  # True: into the box only once the human retreats or is idle
     reach_timeout: float = 3.0  # s: an estimated reach lasting longer is taken as idle
+    path_choice: bool = False  # True: the safe cube whose path keeps clear of the hand's
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -275,6 +282,72 @@ def choose_farthest(
     return nearest_base(tie, positions, base_xy)
 
 
+def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
+    """(M, K) the distances in the plane between segments ``a0[m] -> a1[m]`` (M, 2) and
+    ``b0[k] -> b1[k]`` (K, 2): zero where they cross, else the least of the four endpoint to
+    segment distances."""
+    a0, a1, b0, b1 = (np.asarray(v, dtype=float).reshape(-1, 2) for v in (a0, a1, b0, b1))
+
+    def point_to_segment(p, s0, s1):  # p (M, K, 2) against segments (., K, 2) or (M, ., 2)
+        d = s1 - s0
+        length2 = np.maximum(np.sum(d * d, axis=-1), 1e-18)
+        u = np.clip(np.sum((p - s0) * d, axis=-1) / length2, 0.0, 1.0)
+        return np.linalg.norm(p - (s0 + u[..., None] * d), axis=-1)
+
+    A0, A1 = a0[:, None, :], a1[:, None, :]
+    B0, B1 = b0[None, :, :], b1[None, :, :]
+    ends = np.minimum.reduce(
+        [
+            point_to_segment(np.broadcast_to(A0, (len(a0), len(b0), 2)), B0, B1),
+            point_to_segment(np.broadcast_to(A1, (len(a0), len(b0), 2)), B0, B1),
+            point_to_segment(np.broadcast_to(B0, (len(a0), len(b0), 2)), A0, A1),
+            point_to_segment(np.broadcast_to(B1, (len(a0), len(b0), 2)), A0, A1),
+        ]
+    )
+
+    def cross(o, p, q):
+        return (p[..., 0] - o[..., 0]) * (q[..., 1] - o[..., 1]) - (p[..., 1] - o[..., 1]) * (
+            q[..., 0] - o[..., 0]
+        )
+
+    d1, d2 = cross(A0, A1, B0), cross(A0, A1, B1)
+    d3, d4 = cross(B0, B1, A0), cross(B0, B1, A1)
+    crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
+    return np.where(crossing, 0.0, ends)
+
+
+def choose_path_clearance(
+    mask: np.ndarray,
+    probabilities: np.ndarray,
+    positions: np.ndarray,
+    valid: np.ndarray,
+    base_xy: np.ndarray,
+    hand: np.ndarray,
+) -> int | None:
+    """Among ``mask``, the cube whose segment from ``base_xy`` keeps the largest expected
+    distance (over ``probabilities``, renormalised over the valid cubes) from the segment
+    ``hand`` -> each cube (the cube's point alone when ``hand`` is not finite); nearest the base
+    when no cube has probability."""
+    if not np.any(mask):
+        return None
+    ok = np.asarray(valid, dtype=bool)
+    w = np.where(ok, np.asarray(probabilities, dtype=float), 0.0)
+    if not w.sum() > 0:
+        return nearest_base(mask, positions, base_xy)
+    w = w[ok] / w[ok].sum()
+    xy = np.asarray(positions, dtype=float)[:, :2]
+    targets = xy[ok]
+    hand = np.asarray(hand, dtype=float).reshape(-1)[:2]
+    start = np.broadcast_to(hand if np.all(np.isfinite(hand)) else targets, targets.shape)
+    m = np.flatnonzero(np.asarray(mask, dtype=bool))
+    base = np.broadcast_to(np.asarray(base_xy, dtype=float), (len(m), 2))
+    clearance = segment_distances(base, xy[m], start, targets) @ w
+    best = m[clearance >= clearance.max() - 1e-9]
+    tie = np.zeros(len(xy), dtype=bool)
+    tie[best] = True
+    return nearest_base(tie, positions, base_xy)
+
+
 class SupervisorCore:
     """The state machine on a plain numpy state vector (no Drake framework needed).
 
@@ -350,9 +423,14 @@ class SupervisorCore:
             r = risk(p, obs.positions, obs.valid, prm.conflict_distance)
             safe = cand & (r < prm.threshold)
             if np.any(safe):
-                cube = choose_farthest(
-                    safe, p, obs.positions, obs.valid, self.base_xy, prm.likely_threshold
-                )
+                if prm.path_choice:
+                    cube = choose_path_clearance(
+                        safe, p, obs.positions, obs.valid, self.base_xy, obs.hand
+                    )
+                else:
+                    cube = choose_farthest(
+                        safe, p, obs.positions, obs.valid, self.base_xy, prm.likely_threshold
+                    )
                 return task.PICK, cube
             if phase == task.REACH:
                 return None

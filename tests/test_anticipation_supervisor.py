@@ -21,7 +21,9 @@ from systems.anticipation_supervisor import (
     SupervisorParams,
     candidates,
     choose_farthest,
+    choose_path_clearance,
     risk,
+    segment_distances,
     valid_probabilities,
 )
 from systems.rates import CONTROL_PERIOD
@@ -602,3 +604,54 @@ def test_a_reach_older_than_the_timeout_counts_as_idle_with_its_patience():
     # ... and a stale reach is no reason to abort.
     h.set(status=_reaching(0), probabilities=np.array([0.9, 0.02, 0.02, 0.02, 0.02, 0.02]))
     assert h.tick(10) == (task.PICK, 0)
+
+
+def test_segment_distances_in_the_plane():
+    a0 = np.array([[0.0, 0.0], [0.0, 0.0]])
+    a1 = np.array([[1.0, 0.0], [1.0, 1.0]])
+    b0 = np.array([[0.5, -1.0], [2.0, 0.5], [0.2, 0.3]])
+    b1 = np.array([[0.5, 1.0], [3.0, 0.5], [0.2, 0.3]])  # the last is a point
+    d = segment_distances(a0, a1, b0, b1)
+    # Row 0, the x axis from 0 to 1: crossed by x = 0.5; (1, 0) to (2, 0.5) is sqrt(1.25); the
+    # point (0.2, 0.3) lies 0.3 above it.
+    np.testing.assert_allclose(d[0], [0.0, np.sqrt(1.25), 0.3])
+    # Row 1, the diagonal to (1, 1): crossed by x = 0.5; (1, 1) to (2, 0.5) is sqrt(1.25);
+    # (0.2, 0.3) is 0.1 / sqrt(2) from the diagonal.
+    np.testing.assert_allclose(d[1], [0.0, np.sqrt(1.25), 0.1 / np.sqrt(2)])
+
+
+def test_path_choice_keeps_the_robots_path_clear_of_the_hands():
+    base = np.array([0.5, 0.0])
+    # c0 and c1 both 0.3 m from the base; the hand at (-0.5, 0) reaches for c2 at (0, 0.1).
+    xy = np.array([[0.2, 0.05], [0.2, -0.3], [0.0, 0.1], [0.25, 0.25]])
+    positions = np.column_stack([xy, np.full(4, Z)])
+    valid = np.ones(4, bool)
+    p = np.array([0.0, 0.0, 1.0, 0.0])
+    hand = np.array([-0.5, 0.0, 0.1])
+    mask = np.array([True, True, False, True])
+    # The hand's path ends at c2: the path to c0 passes 0.206 m from it, to c3 0.292 m, to c1
+    # 0.424 m.
+    assert choose_path_clearance(mask, p, positions, valid, base, hand) == 1
+    # choose_farthest (cube to cube) agrees here; without a hand the target point is used.
+    assert choose_path_clearance(mask, p, positions, valid, base, np.full(3, np.nan)) == 1
+    # The hand's path from (0.2, 0.4) to c2: 0.194 m from c0's path, 0.125 m from c3's.
+    assert choose_path_clearance(mask, p, positions, valid, base, [0.2, 0.4, 0.1]) == 1
+    # A hand reaching for c1 from below: c0's path 0.345 m, c2's 0.353 m, c3's 0.424 m.
+    p = np.array([0.0, 1.0, 0.0, 0.0])
+    mask = np.array([True, False, True, True])
+    assert choose_path_clearance(mask, p, positions, valid, base, [0.2, -0.8, 0.1]) == 3
+    # No probability on any valid cube: nearest the base (c0, 0.304 m; c3 0.354 m).
+    assert choose_path_clearance(mask, np.zeros(4), positions, valid, base, hand) == 0
+
+
+def test_the_path_choice_rule_in_the_core_during_a_reach():
+    h = Harness("intent", path_choice=True)
+    h.set(phase=task.REACH, probabilities=FOCUSED, hand=[-0.6, 0.0, 0.1])
+    # The hand comes along the x axis to c1 (-0.3, 0): the robot's path from the base (0.33, 0)
+    # to the safe c3 (-0.05, -0.2) ends 0.32 m from the hand's path, to c0 0.30 m, to c2 0.20 m.
+    assert h.tick() == (task.PICK, 3)
+    # The hand comes up x = -0.3 from y = -0.5: the path to c3 now ends 0.25 m from it, to c0
+    # 0.30 m (farthest from c1 by cube distance would still be c3).
+    g = Harness("intent", path_choice=True)
+    g.set(phase=task.REACH, probabilities=FOCUSED, hand=[-0.3, -0.5, 0.1])
+    assert g.tick() == (task.PICK, 0)
