@@ -7,7 +7,7 @@ import pytest
 from test_intent_overlay import _animation
 
 from diagrams.collaboration import simulate
-from diagrams.scenario import Intent, TurnTaking, load_scenario
+from diagrams.scenario import Intent, Oracle, PhaseOnly, TurnTaking, load_scenario
 
 pytestmark = pytest.mark.slow
 
@@ -16,7 +16,7 @@ pytestmark = pytest.mark.slow
 def runs(tmp_path_factory):
     out = {}
     html = tmp_path_factory.mktemp("replay") / "intent.html"
-    for method in (TurnTaking(), Intent()):
+    for method in (TurnTaking(), Intent(), PhaseOnly(), Oracle()):
         scenario = load_scenario("scenarios/test_collab_6.yaml")
         scenario.supervisor.method = method
         result = simulate(scenario, html=html if isinstance(method, Intent) else None)
@@ -31,6 +31,12 @@ def test_every_method_packs_every_cube(runs):
         assert summary["cubes_in_box"] == summary["cubes"] == 6
         assert summary["robot_cycles"] >= 1 and summary["human_cycles"] >= 1  # both worked
         json.dumps(summary)  # summary.json-ready: no NaN, no numpy types
+        assert isinstance(summary["aborts"], int) and summary["aborts"] >= 0
+
+
+def test_the_oracle_knowing_the_target_never_takes_it(runs):
+    summaries, _ = runs
+    assert summaries["Oracle"]["conflicts"] == 0
 
 
 def test_intent_has_no_same_cube_conflicts_and_anticipates(runs):
