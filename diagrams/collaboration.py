@@ -221,6 +221,7 @@ class RunSummary:
     fluency: FluencyMetrics | None = None  # its T is not written: the logger's (rounded) T is
     conflicts: int = 0
     box_conflicts: int = 0
+    aborts: int = 0  # ABORT commands the anticipation supervisor sent (0 without one)
     # The simulated person's re-targets because the robot took its cube, and its mid-reach
     # changes of mind (systems/simulated_human.py); None without a simulated person.
     retargets: int | None = None
@@ -270,6 +271,7 @@ class RunSummary:
                 **fluency,
                 conflicts=self.conflicts,
                 box_conflicts=self.box_conflicts,
+                aborts=self.aborts,
                 retargets=self.retargets,
                 mind_changes=self.mind_changes,
                 min_separation=self.min_separation,
@@ -322,6 +324,7 @@ class SimulationResult:
     # The simulated person's (re-targets, mind changes), None without one.
     human_counts: tuple[int, int] | None = None
     scenario_sha256: str | None = None  # the simulated scenario's (:func:`scenario_sha256`)
+    aborts: int = 0  # the anticipation supervisor's ABORT commands (0 without one)
 
     @property
     def real_time_factor(self) -> float:
@@ -354,6 +357,7 @@ class SimulationResult:
             fluency=self.metrics(),
             conflicts=0 if log is None else log.conflicts,
             box_conflicts=0 if log is None else log.box_conflicts,
+            aborts=self.aborts,
             min_separation=None if log is None else log.min_separation,
             sim_time=self.sim_time,
             wall_time=self.wall_time,
@@ -456,6 +460,7 @@ def simulate(
         safety=_safety_log(built, context),
         human_counts=_human_counts(built, context),
         scenario_sha256=scenario_sha256(scenario),
+        aborts=_aborts(built, context),
     )
     if before_replay is not None:
         before_replay(result)
@@ -474,6 +479,13 @@ def _human_counts(built: CollaborationDiagram, context) -> tuple[int, int] | Non
         return None
     human = built.human.human
     return human.counts(human.GetMyContextFromRoot(context))
+
+
+def _aborts(built: CollaborationDiagram, context) -> int:
+    """The anticipation supervisor's abort count, 0 where the method has none."""
+    if built.supervisor is None:
+        return 0
+    return built.supervisor.aborts(built.supervisor.GetMyContextFromRoot(context))
 
 
 def _safety_log(built: CollaborationDiagram, context) -> SafetyLog | None:

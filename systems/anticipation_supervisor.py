@@ -27,6 +27,12 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   among those, take the one farthest from every "likely" cube (probability above
   ``likely_threshold``: the max over candidates of the min distance to the likely cubes), or
   the one nearest the base when none is likely;
+* with ``path_choice``, the choice among the safe candidates is instead the one whose path
+  from the robot's base to it in the table plane stays farthest from the hand's predicted path:
+  the expected, over the target probabilities, distance between the segment base -> candidate
+  and the segment measured hand -> target (:func:`choose_path_clearance`; the target point
+  alone while the hand is a dropout); a robot passing far from the hand is slowed less by the
+  safety rule and meets the person's arm less;
 * during ``IDLE`` or ``RETREAT`` (the turn-taking trigger), prefer the same choice among
   candidates below ``threshold``; failing that, the lowest-risk candidate not above
   ``likely_threshold`` (ties: nearest the base); failing that, once the human has been idle for
@@ -36,12 +42,20 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   every candidate); the transport into the box stays gated (below).
 
 It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
-it sends ``PICK_AND_PLACE`` as soon as the estimated human phase is none of ``GRASP``,
-``TRANSPORT``, ``RELEASE`` (a rule on the current state, evaluated every period, so it never
-waits for an event that might not come). If, while the human reaches, the risk of the robot's
+it sends ``PICK_AND_PLACE`` as soon as the box gate opens (a rule on the current state,
+evaluated every period, so it never waits for an event that might not come): with the
+permissive gate (``strict_box_gate`` false) when the estimated human phase is none of
+``GRASP``, ``TRANSPORT``, ``RELEASE``; with the strict gate (the paper's: the robot's transport
+waits for the human's retreat) only when it is ``RETREAT`` or ``IDLE`` (at home), so not
+during the human's reach either, whose next stop is the box. If, while the human reaches, the risk of the robot's
 cube rises above ``likely_threshold`` before the robot's grasp has closed, it sends ``ABORT``
 and chooses again once the robot is back home (before a human reach the probabilities are only
 the prior, which the choice has already accounted for).
+
+**Stale reach.** A person's reach takes about 1 s; an estimated ``REACH`` that has lasted longer
+than ``reach_timeout`` (a hand come to rest high, away from home, which the segmenter never
+ends, e.g. drawn back when nothing may be taken) is taken as ``IDLE`` from ``reach_timeout``
+after its start, so the idle rules (and their patience) apply and no abort follows from it.
 
 **Yield.** A hand resting by the robot's cube can hold the robot at the safety monitor's stop
 (``speed_scale`` 0, :mod:`systems.safety_monitor`), or creeping towards it, for good while the
@@ -49,6 +63,9 @@ person waits for it. When the robot's speed scale has been below :data:`YIELD_SC
 ``yield_after`` s on end before its grasp has closed (in
 ``reach`` or ``place``), the supervisor sends ``ABORT`` and chooses again once the robot is back
 home; after ``max_attempts`` commands a cube is left to the person.
+
+**Aborts.** Every ``ABORT`` sent (a cube become likely, or a yield) is counted in the state and
+given on the ``aborts`` output.
 
 **Handshake** (as :class:`~systems.solo_robot_supervisor.SoloRobotSupervisor`): a command is
 accepted when the robot's status names its cube and is not done; the cycle is over when the
@@ -71,7 +88,8 @@ States (``mode``), with the command each sends:
  ``abort``   ``ABORT``            the robot is done (``wait``); it holds after all (``hold``)
 ==========  ===================  ==============================================================
 
-The state is one discrete vector ``[mode, action, cube, accepted, attempts per cube (N)]``. The
+The state is one discrete vector ``[mode, action, cube, accepted, attempts per cube (N),
+stopped since (-1: moving), aborts]``. The
 numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates` and
 :func:`choose_farthest`); :class:`AnticipationSupervisor` wraps it.
 
@@ -89,6 +107,7 @@ numerical core is :class:`SupervisorCore` (with :func:`risk`, :func:`candidates`
     output_ports:
     - task_command          (2: [action, cube])
     - chosen_cube           (1: the cube of the cycle in progress, or -1)
+    - aborts                (1: how many ABORT commands were sent)
 """
 
 from __future__ import annotations
@@ -110,11 +129,14 @@ METHODS = (TURN_TAKING, INTENT)
 W_WAIT, W_REACH, W_HOLD, W_PLACE, W_ABORT = range(5)
 MODE_NAMES = ("wait", "reach", "hold", "place", "abort")
 
-# State layout: [mode, action, cube, accepted, attempts per cube (N), stopped since (-1: moving)].
+# State layout: [mode, action, cube, accepted, attempts per cube (N), stopped since (-1: moving),
+# aborts].
 _MODE, _ACTION, _CUBE, _ACCEPTED = range(4)
 _ATTEMPTS = 4
 
 _BUSY_HUMAN = frozenset({task.GRASP, task.TRANSPORT, task.RELEASE})
+# The strict box gate opens only in these human phases (the human has left the box, or is home).
+_BOX_FREE_STRICT = frozenset({task.RETREAT, task.IDLE})
 
 #: A speed scale below this counts as held at the safety stop: the robot creeping towards a
 #: still hand's protective distance never gets there.
@@ -141,6 +163,9 @@ class SupervisorParams:
     lift_tolerance: float = 0.02  # m above rest_z: higher is held or lifted
     min_confidence: float = 0.5  # detections below this confidence are not used
     yield_after: float = 3.0  # s stopped by the safety monitor before the grasp: give the cube up
+    strict_box_gate: bool = False  # True: into the box only once the human retreats or is idle
+    reach_timeout: float = 3.0  # s: an estimated reach lasting longer is taken as idle
+    path_choice: bool = False  # True: the safe cube whose path keeps clear of the hand's
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -152,6 +177,8 @@ class SupervisorParams:
             )
         if self.conflict_distance < 0 or self.hand_clearance < 0:
             raise ValueError("conflict_distance and hand_clearance must be non-negative")
+        if not self.reach_timeout > 0:
+            raise ValueError(f"reach_timeout must be positive, got {self.reach_timeout}")
         if not self.yield_after > 0:
             raise ValueError(f"yield_after must be positive, got {self.yield_after}")
         if self.max_attempts < 1:
@@ -255,6 +282,72 @@ def choose_farthest(
     return nearest_base(tie, positions, base_xy)
 
 
+def segment_distances(a0: np.ndarray, a1: np.ndarray, b0: np.ndarray, b1: np.ndarray):
+    """(M, K) the distances in the plane between segments ``a0[m] -> a1[m]`` (M, 2) and
+    ``b0[k] -> b1[k]`` (K, 2): zero where they cross, else the least of the four endpoint to
+    segment distances."""
+    a0, a1, b0, b1 = (np.asarray(v, dtype=float).reshape(-1, 2) for v in (a0, a1, b0, b1))
+
+    def point_to_segment(p, s0, s1):  # p (M, K, 2) against segments (., K, 2) or (M, ., 2)
+        d = s1 - s0
+        length2 = np.maximum(np.sum(d * d, axis=-1), 1e-18)
+        u = np.clip(np.sum((p - s0) * d, axis=-1) / length2, 0.0, 1.0)
+        return np.linalg.norm(p - (s0 + u[..., None] * d), axis=-1)
+
+    A0, A1 = a0[:, None, :], a1[:, None, :]
+    B0, B1 = b0[None, :, :], b1[None, :, :]
+    ends = np.minimum.reduce(
+        [
+            point_to_segment(np.broadcast_to(A0, (len(a0), len(b0), 2)), B0, B1),
+            point_to_segment(np.broadcast_to(A1, (len(a0), len(b0), 2)), B0, B1),
+            point_to_segment(np.broadcast_to(B0, (len(a0), len(b0), 2)), A0, A1),
+            point_to_segment(np.broadcast_to(B1, (len(a0), len(b0), 2)), A0, A1),
+        ]
+    )
+
+    def cross(o, p, q):
+        return (p[..., 0] - o[..., 0]) * (q[..., 1] - o[..., 1]) - (p[..., 1] - o[..., 1]) * (
+            q[..., 0] - o[..., 0]
+        )
+
+    d1, d2 = cross(A0, A1, B0), cross(A0, A1, B1)
+    d3, d4 = cross(B0, B1, A0), cross(B0, B1, A1)
+    crossing = (d1 * d2 < 0) & (d3 * d4 < 0)
+    return np.where(crossing, 0.0, ends)
+
+
+def choose_path_clearance(
+    mask: np.ndarray,
+    probabilities: np.ndarray,
+    positions: np.ndarray,
+    valid: np.ndarray,
+    base_xy: np.ndarray,
+    hand: np.ndarray,
+) -> int | None:
+    """Among ``mask``, the cube whose segment from ``base_xy`` keeps the largest expected
+    distance (over ``probabilities``, renormalised over the valid cubes) from the segment
+    ``hand`` -> each cube (the cube's point alone when ``hand`` is not finite); nearest the base
+    when no cube has probability."""
+    if not np.any(mask):
+        return None
+    ok = np.asarray(valid, dtype=bool)
+    w = np.where(ok, np.asarray(probabilities, dtype=float), 0.0)
+    if not w.sum() > 0:
+        return nearest_base(mask, positions, base_xy)
+    w = w[ok] / w[ok].sum()
+    xy = np.asarray(positions, dtype=float)[:, :2]
+    targets = xy[ok]
+    hand = np.asarray(hand, dtype=float).reshape(-1)[:2]
+    start = np.broadcast_to(hand if np.all(np.isfinite(hand)) else targets, targets.shape)
+    m = np.flatnonzero(np.asarray(mask, dtype=bool))
+    base = np.broadcast_to(np.asarray(base_xy, dtype=float), (len(m), 2))
+    clearance = segment_distances(base, xy[m], start, targets) @ w
+    best = m[clearance >= clearance.max() - 1e-9]
+    tie = np.zeros(len(xy), dtype=bool)
+    tie[best] = True
+    return nearest_base(tie, positions, base_xy)
+
+
 class SupervisorCore:
     """The state machine on a plain numpy state vector (no Drake framework needed).
 
@@ -270,7 +363,26 @@ class SupervisorCore:
         self.params = params
 
     def initial_state(self) -> np.ndarray:
-        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n), [-1.0]])
+        return np.concatenate([[W_WAIT, task.NONE, -1.0, 0.0], np.zeros(self.n), [-1.0, 0.0]])
+
+    @staticmethod
+    def aborts(x: np.ndarray) -> int:
+        """How many ``ABORT`` commands state ``x`` has sent."""
+        return int(x[-1])
+
+    def human_phase(self, obs: Observation) -> tuple[int, float]:
+        """The human phase and its start as the rules use them: a reach older than
+        ``reach_timeout`` is idle from ``reach_timeout`` after its start."""
+        timeout = self.params.reach_timeout
+        if obs.human_phase == task.REACH and obs.t - obs.human_phase_start > timeout:
+            return task.IDLE, obs.human_phase_start + timeout
+        return obs.human_phase, obs.human_phase_start
+
+    def box_open(self, human_phase: int) -> bool:
+        """Whether the box gate lets the robot carry its cube into the box now."""
+        if self.params.strict_box_gate:
+            return human_phase in _BOX_FREE_STRICT
+        return human_phase not in _BUSY_HUMAN
 
     @staticmethod
     def command(x: np.ndarray) -> np.ndarray:
@@ -290,9 +402,9 @@ class SupervisorCore:
     def choose(self, obs: Observation, attempts: np.ndarray) -> tuple[int, int] | None:
         """``(action, cube)`` to start a cycle with, or None to wait (the robot is idle)."""
         prm = self.params
-        phase = obs.human_phase
+        phase, phase_start = self.human_phase(obs)
         if prm.method == TURN_TAKING:  # the trigger first: the cubes only once it fires
-            waited = obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
+            waited = obs.t - phase_start >= prm.idle_patience - 1e-9
             if not (phase == task.RETREAT or (phase == task.IDLE and waited)):
                 return None
             cand = candidates(obs, attempts, prm)
@@ -311,9 +423,14 @@ class SupervisorCore:
             r = risk(p, obs.positions, obs.valid, prm.conflict_distance)
             safe = cand & (r < prm.threshold)
             if np.any(safe):
-                cube = choose_farthest(
-                    safe, p, obs.positions, obs.valid, self.base_xy, prm.likely_threshold
-                )
+                if prm.path_choice:
+                    cube = choose_path_clearance(
+                        safe, p, obs.positions, obs.valid, self.base_xy, obs.hand
+                    )
+                else:
+                    cube = choose_farthest(
+                        safe, p, obs.positions, obs.valid, self.base_xy, prm.likely_threshold
+                    )
                 return task.PICK, cube
             if phase == task.REACH:
                 return None
@@ -321,9 +438,7 @@ class SupervisorCore:
             if np.any(unlikely):
                 lowest = unlikely & (r <= r[unlikely].min() + 1e-12)
                 return task.PICK, nearest_base(lowest, obs.positions, self.base_xy)
-            patient = (
-                phase == task.IDLE and obs.t - obs.human_phase_start >= prm.idle_patience - 1e-9
-            )
+            patient = phase == task.IDLE and obs.t - phase_start >= prm.idle_patience - 1e-9
             if not patient:
                 return None
         elif phase == task.REACH:
@@ -332,7 +447,7 @@ class SupervisorCore:
 
     def should_abort(self, obs: Observation, cube: int) -> bool:
         """Intent only: the human reaches and the robot's cube became likely."""
-        if self.params.method != INTENT or obs.human_phase != task.REACH:
+        if self.params.method != INTENT or self.human_phase(obs)[0] != task.REACH:
             return False
         if obs.probabilities is None:
             return False
@@ -373,7 +488,7 @@ class SupervisorCore:
                 and held != cube
                 and (self.should_abort(obs, cube) or stopped >= self.params.yield_after - 1e-9)
             ):
-                x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+                self._abort(x)
         elif mode == W_HOLD:
             if done:
                 self._end(x)
@@ -388,7 +503,7 @@ class SupervisorCore:
                 and held != cube
                 and stopped >= self.params.yield_after - 1e-9
             ):
-                x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+                self._abort(x)
         elif mode == W_ABORT:
             if done:
                 self._end(x)
@@ -397,10 +512,14 @@ class SupervisorCore:
                 self._release_if_allowed(x, obs)
         return x
 
-    @staticmethod
-    def _release_if_allowed(x: np.ndarray, obs: Observation) -> None:
-        if obs.human_phase not in _BUSY_HUMAN:
+    def _release_if_allowed(self, x: np.ndarray, obs: Observation) -> None:
+        if self.box_open(self.human_phase(obs)[0]):
             x[_MODE], x[_ACTION] = W_PLACE, task.PICK_AND_PLACE
+
+    @staticmethod
+    def _abort(x: np.ndarray) -> None:
+        x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
+        x[-1] += 1
 
     def _stopped_for(self, x: np.ndarray, obs: Observation) -> float:
         """How long the safety monitor has held the robot stopped or creeping (its speed scale
@@ -468,6 +587,12 @@ class AnticipationSupervisor(LeafSystem):
             lambda context, out: out.SetAtIndex(0, self.core.chosen(self._x(context))),
             xd,
         )
+        self.DeclareVectorOutputPort(
+            "aborts",
+            BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, self.core.aborts(self._x(context))),
+            xd,
+        )
 
     @property
     def params(self) -> SupervisorParams:
@@ -479,6 +604,10 @@ class AnticipationSupervisor(LeafSystem):
     def mode(self, context) -> str:
         """The current state's name (``wait``, ``reach``, ``hold``, ``place``, ``abort``)."""
         return self.core.mode(self._x(context))
+
+    def aborts(self, context) -> int:
+        """How many ``ABORT`` commands have been sent."""
+        return self.core.aborts(self._x(context))
 
     def attempts(self, context) -> np.ndarray:
         """How many times each cube has been commanded."""
