@@ -6,7 +6,9 @@ seed of the layout, the noise and the person's choices), so per-layout differenc
 methods are paired. The method replaces the scenario's ``supervisor.method`` by a
 default-constructed member of the method registry (:data:`diagrams.methods.METHODS`) whose
 snake-case class name is the method's name (``turn_taking`` -> ``TurnTaking``); a scenario
-already using that method keeps its parameters. Workers receive the scenario itself
+already using that method keeps its parameters, and ``phase_only``, ``intent`` and ``oracle``
+(one set of rules on three posteriors) take the scenario's rules from whichever of them it
+names. Workers receive the scenario itself
 (:mod:`diagrams.parallel` pickles it) and return the run's
 :class:`~diagrams.collaboration.RunSummary`.
 
@@ -50,7 +52,7 @@ from diagrams.figures import plot_phase_diagram
 from diagrams.methods import by_name, method_name
 from diagrams.outputs import writable_folder
 from diagrams.parallel import imap_unordered
-from diagrams.scenario import Scenario, ScenarioError, validate_scenario
+from diagrams.scenario import IntentRules, Scenario, ScenarioError, validate_scenario
 from diagrams.table import write_table
 
 _log = logging.getLogger(__name__)  # unconfigured: Python prints its warnings as bare lines
@@ -83,8 +85,15 @@ def run_scenario(base: Scenario, method: str, run: int) -> Scenario:
     set."""
     scenario = copy.deepcopy(base)
     scenario.seed = base.seed + run
-    if method_name(scenario.supervisor.method) != method:
-        scenario.supervisor.method = method_classes()[method]()
+    current = scenario.supervisor.method
+    if method_name(current) != method:
+        cls = method_classes()[method]
+        if isinstance(current, IntentRules) and issubclass(cls, IntentRules):
+            # The same rules on another posterior: the thresholds and options carry over.
+            rules = {f.name: getattr(current, f.name) for f in dc.fields(IntentRules)}
+            scenario.supervisor.method = cls(**rules)
+        else:
+            scenario.supervisor.method = cls()
     return scenario
 
 

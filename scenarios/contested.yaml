@@ -22,4 +22,6 @@ human:
   # 0.4 on seeds 0-2 with the intent method: 0, 8 and 15 changes in 3 runs, every run done).
   mind_change_rate: 0.2
 supervisor:
-  method: !Intent {threshold: 0.05, likely_threshold: 0.2, conflict_distance: 0.10}
+  # conflict_distance 0.15 was chosen on tuning layouts 100-104 (docs/decisions.md); phase_only
+  # and oracle run the same rules (hrc experiment carries them over).
+  method: !Intent {threshold: 0.05, likely_threshold: 0.2, conflict_distance: 0.15}

@@ -27,4 +27,6 @@ robot:
   tcp_speed: 2.0
   tcp_acceleration: 9.0
 supervisor:
-  method: !Intent {threshold: 0.05, likely_threshold: 0.2, conflict_distance: 0.10}
+  # conflict_distance 0.15 was chosen on tuning layouts 100-104 (docs/decisions.md); phase_only
+  # and oracle run the same rules (hrc experiment carries them over).
+  method: !Intent {threshold: 0.05, likely_threshold: 0.2, conflict_distance: 0.15}

@@ -14,7 +14,16 @@ from diagrams import dataset, methods, statistics, table
 from diagrams import experiment as ex
 from diagrams.collaboration import scenario_sha256
 from diagrams.figures import method_name, plot_phase_diagram
-from diagrams.scenario import Hold, ScenarioError, SoloRobot, load_scenario
+from diagrams.scenario import (
+    Hold,
+    Intent,
+    Oracle,
+    PhaseOnly,
+    ScenarioError,
+    SoloRobot,
+    TurnTaking,
+    load_scenario,
+)
 
 REPO = Path(__file__).resolve().parents[1]
 SCENARIO = REPO / "scenarios/test_experiment_4.yaml"
@@ -217,6 +226,18 @@ def test_the_method_replaces_the_scenarios_and_keeps_its_own_parameters():
     other = ex.run_scenario(base, "hold", 1)
     assert isinstance(other.supervisor.method, Hold) and other.seed == base.seed + 1
     assert base.seed == load_scenario(SCENARIO).seed  # the base is left as it was
+
+
+def test_phase_only_intent_and_oracle_share_the_scenarios_rules():
+    base = load_scenario(SCENARIO)
+    base.supervisor.method = Intent(conflict_distance=0.15, strict_box_gate=True)
+    for name, cls in [("phase_only", PhaseOnly), ("oracle", Oracle)]:
+        method = ex.run_scenario(base, name, 0).supervisor.method
+        assert type(method) is cls
+        assert method.conflict_distance == 0.15 and method.strict_box_gate
+        assert method.threshold == Intent().threshold
+    # Other methods start from their own defaults.
+    assert ex.run_scenario(base, "turn_taking", 0).supervisor.method == TurnTaking()
 
 
 # ----------------------------------------------------------------------- statistics
