@@ -62,7 +62,8 @@ after its start, so the idle rules (and their patience) apply and no abort follo
 person waits for it. When the robot's speed scale has been below :data:`YIELD_SCALE` for
 ``yield_after`` s on end before its grasp has closed (in
 ``reach`` or ``place``), the supervisor sends ``ABORT`` and chooses again once the robot is back
-home; after ``max_attempts`` commands a cube is left to the person.
+home; after ``max_attempts`` commands a cube is left to the person. A reach or grasp of the
+robot's that lasts ``robot_reach_timeout`` (it never gets there) is given up the same way.
 
 **Aborts.** Every ``ABORT`` sent (a cube become likely, or a yield) is counted in the state and
 given on the ``aborts`` output.
@@ -165,6 +166,7 @@ class SupervisorParams:
     yield_after: float = 3.0  # s stopped by the safety monitor before the grasp: give the cube up
     strict_box_gate: bool = False  # True: into the box only once the human retreats or is idle
     reach_timeout: float = 3.0  # s: an estimated reach lasting longer is taken as idle
+    robot_reach_timeout: float = 15.0  # s in the robot's reach or grasp: give the cube up
     path_choice: bool = False  # True: the safe cube whose path keeps clear of the hand's
 
     def __post_init__(self):
@@ -179,6 +181,10 @@ class SupervisorParams:
             raise ValueError("conflict_distance and hand_clearance must be non-negative")
         if not self.reach_timeout > 0:
             raise ValueError(f"reach_timeout must be positive, got {self.reach_timeout}")
+        if not self.robot_reach_timeout > 0:
+            raise ValueError(
+                f"robot_reach_timeout must be positive, got {self.robot_reach_timeout}"
+            )
         if not self.yield_after > 0:
             raise ValueError(f"yield_after must be positive, got {self.yield_after}")
         if self.max_attempts < 1:
@@ -486,7 +492,11 @@ class SupervisorCore:
                 accepted
                 and robot_phase in (task.REACH, task.GRASP)
                 and held != cube
-                and (self.should_abort(obs, cube) or stopped >= self.params.yield_after - 1e-9)
+                and (
+                    self.should_abort(obs, cube)
+                    or stopped >= self.params.yield_after - 1e-9
+                    or self._stuck(obs)
+                )
             ):
                 self._abort(x)
         elif mode == W_HOLD:
@@ -501,7 +511,7 @@ class SupervisorCore:
                 accepted
                 and robot_phase in (task.REACH, task.GRASP)
                 and held != cube
-                and stopped >= self.params.yield_after - 1e-9
+                and (stopped >= self.params.yield_after - 1e-9 or self._stuck(obs))
             ):
                 self._abort(x)
         elif mode == W_ABORT:
@@ -520,6 +530,12 @@ class SupervisorCore:
     def _abort(x: np.ndarray) -> None:
         x[_MODE], x[_ACTION] = W_ABORT, task.ABORT
         x[-1] += 1
+
+    def _stuck(self, obs: Observation) -> bool:
+        """The robot's reach or grasp has lasted ``robot_reach_timeout``: it does not get there
+        (a gripper pressed against a neighbouring cube, say), so it gives the cube up."""
+        since = float(np.asarray(obs.robot_status, dtype=float)[task.STATUS_PHASE_START])
+        return obs.t - since >= self.params.robot_reach_timeout - 1e-9
 
     def _stopped_for(self, x: np.ndarray, obs: Observation) -> float:
         """How long the safety monitor has held the robot stopped or creeping (its speed scale

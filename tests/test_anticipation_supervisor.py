@@ -515,6 +515,25 @@ def test_a_robot_held_at_the_safety_stop_before_its_grasp_yields_its_cube(method
     assert h.sys.attempts(h.ctx).tolist()[0] == 1
 
 
+@pytest.mark.parametrize(
+    ("method", "action"), [("turn_taking", task.PICK_AND_PLACE), ("intent", task.PICK)]
+)
+def test_a_robot_reach_that_never_arrives_is_given_up(method, action):
+    h = Harness(method, robot_reach_timeout=0.5)
+    h.set(phase=task.RETREAT, phase_start=0.0, probabilities=FLAT)
+    assert h.tick() == (action, 0)
+    # The reach began at t = 0 and moves at full speed but never gets there.
+    h.set(status=_reaching(0), scale=1.0)
+    assert h.tick(48) == (action, 0)  # t = 0.49 s
+    assert h.tick() == (task.ABORT, 0)  # 0.5 s in the reach: give c0 up
+    assert h.sys.aborts(h.ctx) == 1
+    h.set(status=task.idle_status())
+    assert h.tick() == (task.NONE, -1)
+    assert h.sys.attempts(h.ctx).tolist()[0] == 1
+    with pytest.raises(ValueError, match="robot_reach_timeout must be positive"):
+        SupervisorParams(robot_reach_timeout=0.0)
+
+
 def test_no_yield_once_the_grasp_has_closed():
     h = Harness("turn_taking", yield_after=0.5)
     h.set(phase=task.RETREAT, phase_start=0.0)
