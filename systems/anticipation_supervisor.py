@@ -242,14 +242,25 @@ def risk(
     return near @ p
 
 
+def on_table(
+    positions: np.ndarray, valid: np.ndarray, in_box: np.ndarray, rest_z: float, lift: float
+) -> np.ndarray:
+    """(N,) the cubes seen resting on the table: a valid, finite position, not in the box, the
+    centre at most ``lift`` above ``rest_z`` (higher is held or lifted)."""
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    ok = np.asarray(valid, dtype=bool) & np.all(np.isfinite(p), axis=1)
+    ok &= ~np.asarray(in_box, dtype=bool)
+    with np.errstate(invalid="ignore"):
+        ok &= p[:, 2] <= rest_z + lift
+    return ok
+
+
 def candidates(obs: Observation, attempts: np.ndarray, params: SupervisorParams) -> np.ndarray:
     """(N,) the cubes the robot may choose now (see the module docstring)."""
     p = np.asarray(obs.positions, dtype=float)
-    ok = np.asarray(obs.valid, dtype=bool) & np.all(np.isfinite(p), axis=1)
-    ok &= ~np.asarray(obs.in_box, dtype=bool)
+    ok = on_table(p, obs.valid, obs.in_box, params.rest_z, params.lift_tolerance)
     ok &= np.asarray(attempts) < params.max_attempts
     with np.errstate(invalid="ignore"):
-        ok &= p[:, 2] <= params.rest_z + params.lift_tolerance
         hand = np.asarray(obs.hand, dtype=float)
         if np.all(np.isfinite(hand)):
             ok &= np.linalg.norm(p[:, :2] - hand[:2], axis=1) > params.hand_clearance

@@ -36,6 +36,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from systems import packing_task as task
+from systems.anticipation_supervisor import on_table
 
 
 def uniform_probabilities(
@@ -49,10 +50,9 @@ def uniform_probabilities(
     outside the box (centre at most ``rest_z + lift_tolerance`` high); all on "none" when there is
     no such cube."""
     p = np.asarray(positions, dtype=float).reshape(-1, 3)
-    ok = np.asarray(valid, dtype=bool) & np.all(np.isfinite(p), axis=1)
     with np.errstate(invalid="ignore"):
-        ok &= ~box.contains(p)
-        ok &= p[:, 2] <= rest_z + lift_tolerance
+        in_box = box.contains(p)
+    ok = on_table(p, valid, in_box, rest_z, lift_tolerance)
     out = np.zeros(len(p) + 1)
     if np.any(ok):
         out[:-1][ok] = 1.0 / np.count_nonzero(ok)

@@ -183,6 +183,25 @@ def reach_onsets(records: Sequence[Sequence], t0: float, t1: float) -> list[floa
     ]
 
 
+_WAIT = "_with_waiting"  # the suffix of the figures with waiting counted as idle
+
+
+def _idle_figures(
+    ri_total: float, hi_total: float, n_robot: int, n_human: int, T: float, suffix: str = ""
+) -> dict[str, float | None]:
+    """RI, HI (per cycle; None without cycles), their totals and R_IDLE, H_IDLE (over T) from
+    the idle totals, keyed with ``suffix``."""
+    figures = {
+        "RI": ri_total / n_robot if n_robot else None,
+        "HI": hi_total / n_human if n_human else None,
+        "RI_total": ri_total,
+        "HI_total": hi_total,
+        "R_IDLE": ri_total / T,
+        "H_IDLE": hi_total / T,
+    }
+    return {name + suffix: value for name, value in figures.items()}
+
+
 def _mean(values: list[float]) -> float | None:
     return sum(values) / len(values) if values else None
 
@@ -238,22 +257,12 @@ def fluency_metrics(
     return FluencyMetrics(
         T=T,
         FD=_mean(fd),
-        RI=ri_total / len(robot_cycles) if robot_cycles else None,
-        HI=hi_total / len(human_cycles) if human_cycles else None,
-        RI_total=ri_total,
-        HI_total=hi_total,
-        H_IDLE=hi_total / T,
-        R_IDLE=ri_total / T,
+        **_idle_figures(ri_total, hi_total, len(robot_cycles), len(human_cycles), T),
         C_ACT=_overlap(robot_active, human_active) / T,
         F_DEL=sum(delays) / T if delays else None,
         robot_cycles=float(len(robot_cycles)),
         human_cycles=float(len(human_cycles)),
-        RI_with_waiting=ri_total_w / len(robot_cycles) if robot_cycles else None,
-        HI_with_waiting=hi_total_w / len(human_cycles) if human_cycles else None,
-        RI_total_with_waiting=ri_total_w,
-        HI_total_with_waiting=hi_total_w,
-        R_IDLE_with_waiting=ri_total_w / T,
-        H_IDLE_with_waiting=hi_total_w / T,
+        **_idle_figures(ri_total_w, hi_total_w, len(robot_cycles), len(human_cycles), T, _WAIT),
         robot_idle_at_reach_onset=sum(robot_idle) / len(robot_idle) if robot_idle else None,
         robot_starts_in_human_reach=sum(in_reach) / len(in_reach) if in_reach else None,
     )
