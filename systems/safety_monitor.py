@@ -40,8 +40,9 @@ The speed scale output is ``allowed / top_speed`` where the allowed speed is the
 speed whose full S_p, for every pair, fits in its separation one period ahead (less the
 closing speed times the period: the robot acts on the decision a period later) less a slow-down
 band (``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`), for
-an approach speed extrapolated with its measured acceleration (:func:`speed_bound`), so a body
-part speeding up while the stop is under way is covered (for the arm, ``limbs``, at least
+an approach speed extrapolated with its measured acceleration (:func:`speed_bound`; the rise
+of its signed approach speed, so a part slowing down as it moves away counts as turning back),
+so a body part speeding up while the stop is under way is covered (for the arm, ``limbs``, at least
 ``presumed_acceleration``). Near the robot a body part's speed towards it can rise to its
 whole speed within the stop (the part turns, or the witness points move over the surfaces as
 it moves past): for a pair nearer than the S_p of a body part at ISO 13855's hand speed
@@ -476,15 +477,18 @@ class SpeedSeparationMonitor(LeafSystem):
             # The body part's speed towards this robot geometry, each pair on its own, so the
             # nearest robot geometry changing does not make the speed jump.
             v_P = _point_velocity(poses, velocities, body, p_P)
-            v_h = approach_speed(v_P, n)
+            closing = float(np.dot(v_P, n))  # signed: < 0 moving away
+            v_h = max(closing, 0.0)
             s_p = protective_distance(max(v_h, p.assumed_approach_speed), v_r, p, elapsed)
             if d - s_p < worst:
                 worst, protective = d - s_p, s_p
             violation |= d < s_p
             # The decision, for the robot's next period: S_p (full, as a new stop's) sized for
             # the extrapolated approach speed must fit the separation one period ahead.
+            # The rise of the signed approach speed: a part slowing down as it moves away may
+            # be about to turn back.
             last = previous[i, j]
-            a_h = 0.0 if math.isnan(last) else (v_h - last) / self._period
+            a_h = 0.0 if math.isnan(last) else (closing - last) / self._period
             v_b = speed_bound(v_h, a_h, p, self._limbs[i])
             whole = math.sqrt(float(v_P.dot(v_P)))
             current_whole[i, j] = whole
@@ -494,7 +498,7 @@ class SpeedSeparationMonitor(LeafSystem):
                 # A still arm's presumed start is in v_b already: here the measured rise.
                 v_b = max(v_b, speed_bound(whole, a_w, p, limb=False))
             allowed = min(allowed, allowed_speed(d - (v_b + v_r) * self._period, v_b, p))
-            current[i, j] = v_h
+            current[i, j] = closing
         x[_SIZE : _SIZE + n_pairs] = current.ravel()
         x[_SIZE + n_pairs :] = current_whole.ravel()
         scale = allowed / p.top_speed

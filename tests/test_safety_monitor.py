@@ -319,6 +319,21 @@ def test_a_hand_speeding_up_is_met_with_its_extrapolated_speed():
     assert s.out("speed_scale") < allowed_speed(0.5 - 0.0054, 0.54, P)
 
 
+def test_a_body_part_slowing_as_it_moves_away_is_met_as_turning_back():
+    # A trunk (no presumed start) moving away at 0.40 then 0.39 m/s: its approach speed is 0
+    # both times, but its signed approach speed rises at 1 m/s^2, sized for 0.15 m/s.
+    s = Spheres(limbs=[False])
+    s.monitor.GetInputPort("robot_speed").FixValue(s.mc, [0.0])
+    for v, v_b in [(-0.40, 0.0), (-0.39, 0.15)]:
+        s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_person=[v, 0, 0])  # 0.4 m apart
+        s.tick()
+        assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4 - v_b * 0.01, v_b, P))
+    assert s.out("speed_scale") < allowed_speed(0.4, 0.0, P) < 1.0
+    s.place([0.0, 0.0, 0.0], [0.5, 0.0, 0.0], v_person=[-0.45, 0, 0])
+    s.tick()  # speeding up away: nothing to extrapolate
+    assert s.out("speed_scale") == pytest.approx(allowed_speed(0.4, 0.0, P))
+
+
 def test_a_still_arm_is_presumed_to_start_a_trunk_is_not():
     q = dc.replace(P, presumed_acceleration=3.0)  # a still arm: sized for 0.45 m/s
     for limbs, v_b in [([True], 0.45), ([False], 0.0)]:
