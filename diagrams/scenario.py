@@ -118,8 +118,8 @@ class HumanConfig:
         default_factory=lambda: list(human_model.REST_POSTURE), metadata=_shape(9)
     )
     # The simulated person's task behaviour (systems/simulated_human.py); alone it packs 16
-    # cubes in about 59 s against the paper's 57 s (benchmarks/bench_solo_human.py; about 51 s
-    # with gaze_next_lead 0.6).
+    # cubes in about 51 s against the paper's 57 s (benchmarks/bench_solo_human.py; about 59 s
+    # with gaze_next_lead 0, a still pause for the whole look before every reach).
     # Gaze around a reach (systems/gaze_behaviour.py). The first fixation on the target leads the
     # hand by this long, s, uniform (about 0.5 s: Land, Mennie & Rusted 1999; Johansson et al.
     # 2001); gaze leaves it for the box as the grasp closes.
@@ -127,10 +127,9 @@ class HumanConfig:
     # Gaze leaves for the next cube this long, s, before the retreat from the box ends (about
     # 0.6 s before the current action ends: Land, Mennie & Rusted 1999): the person chooses and
     # starts looking while its hand is still moving, so the next reach follows without the whole
-    # look as a still pause. 0 (the default for now): it chooses only once the hand is home.
-    # With 0.6 the intent method stalled on the 6-cube test scene (the person gave up a cube the
-    # robot then left its gripper over, held there by the safety stop beside the resting hand).
-    gaze_next_lead: float = 0.0
+    # look as a still pause. 0: it chooses only once the hand is home and stands still for its
+    # whole look.
+    gaze_next_lead: float = 0.6
     # Share of reaches after a look-ahead fixation on a cube used later, and how long before the
     # hand moves, s (about 20 %, seconds early: Mennie, Hayhoe & Sullivan 2007).
     gaze_look_ahead_rate: float = 0.2

@@ -39,7 +39,9 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   ``idle_patience`` (or when no probabilities are valid), the nearest candidate;
 * during the human's ``GRASP``, ``TRANSPORT`` or ``RELEASE`` the person's target is the box,
   not a cube on the table: reach for the candidate nearest the base (away from the hand, as
-  every candidate); the transport into the box stays gated (below).
+  every candidate) among those not above ``likely_threshold`` (a grasp read where the hand
+  stopped short of its cube leaves that cube likely: the person may reach on for it); the
+  transport into the box stays gated (below).
 
 It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
 it sends ``PICK_AND_PLACE`` as soon as the box gate opens (a rule on the current state,
@@ -431,11 +433,18 @@ class SupervisorCore:
         cand = candidates(obs, attempts, prm)
         if not np.any(cand):
             return None
+        p = obs.probabilities
         if phase in _BUSY_HUMAN:
             # The person carries its cube to the box: no cube on the table is its target, so
-            # the robot may reach for one away from the hand (the box stays gated).
+            # the robot may reach for one away from the hand (the box stays gated); but not for
+            # one its last reach still makes likely (a "grasp" read where the hand stopped
+            # short of its cube, say, whose reach may go on).
+            if p is not None:
+                r = risk(p, obs.positions, obs.valid, prm.conflict_distance)
+                cand = cand & (r <= prm.likely_threshold)
+                if not np.any(cand):
+                    return None
             return task.PICK, nearest_base(cand, obs.positions, self.base_xy)
-        p = obs.probabilities
         if p is not None:
             r = risk(p, obs.positions, obs.valid, prm.conflict_distance)
             safe = cand & (r < prm.threshold)

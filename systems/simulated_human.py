@@ -110,7 +110,7 @@ class HumanBehaviour:
     """The person's task behaviour (SI units); the reach family is ``reach``."""
 
     gaze: gb.GazeBehaviour = dc.field(default_factory=gb.GazeBehaviour)
-    next_lead: float = 0.0  # s before the retreat ends: gaze leaves for the next cube
+    next_lead: float = 0.6  # s before the retreat ends: gaze leaves for the next cube
     withdraw_after: float = 1.0  # s idle with nothing to take before the hand draws back
     robot_near: float = 0.3  # m: the robot's tool this close to the target draws a glance
     grasp_dwell: float = 0.15  # s: the hand closing on the cube

@@ -257,6 +257,21 @@ def test_intent_reaches_but_never_places_while_the_human_grasps_transports_or_re
         assert h.tick(5) == (task.PICK, cube)
 
 
+def test_intent_while_the_human_is_busy_leaves_a_cube_its_last_reach_made_likely():
+    # A grasp read 20 cm short of c0 (nearest the base), whose reach the posterior put on c0:
+    # the robot takes the next nearest, and waits when every candidate is likely.
+    p = np.array([0.85, 0.02, 0.01, 0.02, 0.05, 0.05])
+    h = Harness("intent")
+    h.set(probabilities=p, phase=task.GRASP, hand=np.array([-0.20, 0.0, Z]))
+    nearest = np.argsort(np.linalg.norm(POSITIONS[:, :2] - BASE, axis=1))
+    assert nearest[0] == 0
+    assert h.tick() == (task.PICK, nearest[1])
+    h = Harness("intent")
+    spread = np.array([0.24, 0.24, 0.24, 0.24, 0.04, 0.0])  # c4 counts with c1, 8 cm away
+    h.set(probabilities=spread, phase=task.TRANSPORT, hand=np.array([-0.6, 0.4, 0.3]))
+    assert h.tick(5) == (task.NONE, -1)
+
+
 def test_intent_falls_back_at_idle_and_retreat_preferring_safe_cubes():
     # c0, nearest the base, is the human's likely target: the fallback takes safe c2 (farthest).
     p = np.array([0.85, 0.02, 0.01, 0.02, 0.05, 0.05])
