@@ -39,8 +39,9 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   ``idle_patience`` (or when no probabilities are valid), the nearest candidate;
 * during the human's ``GRASP``, ``TRANSPORT`` or ``RELEASE`` the person's target is the box,
   not a cube on the table: reach for the candidate nearest the base (away from the hand, as
-  every candidate) among those not above ``likely_threshold`` (a grasp read where the hand
-  stopped short of its cube leaves that cube likely: the person may reach on for it); the
+  every candidate) among those whose own probability is not above ``likely_threshold`` (a
+  grasp read where the hand stopped short of its cube leaves that cube likely: the person may
+  reach on for it); the
   transport into the box stays gated (below).
 
 It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
@@ -438,10 +439,10 @@ class SupervisorCore:
             # The person carries its cube to the box: no cube on the table is its target, so
             # the robot may reach for one away from the hand (the box stays gated); but not for
             # one its last reach still makes likely (a "grasp" read where the hand stopped
-            # short of its cube, say, whose reach may go on).
+            # short of its cube, say, whose reach may go on). The cube's own probability: a
+            # flat posterior over a cluster makes no cube likely.
             if p is not None:
-                r = risk(p, obs.positions, obs.valid, prm.conflict_distance)
-                cand = cand & (r <= prm.likely_threshold)
+                cand = cand & (p[: self.n] <= prm.likely_threshold)
                 if not np.any(cand):
                     return None
             return task.PICK, nearest_base(cand, obs.positions, self.base_xy)

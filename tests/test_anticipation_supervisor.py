@@ -266,9 +266,16 @@ def test_intent_while_the_human_is_busy_leaves_a_cube_its_last_reach_made_likely
     nearest = np.argsort(np.linalg.norm(POSITIONS[:, :2] - BASE, axis=1))
     assert nearest[0] == 0
     assert h.tick() == (task.PICK, nearest[1])
+    # The cube's own probability counts, not its neighbours': c0 and c3 (the two nearest the
+    # base) are likely; c4, next, shares 0.3 with c1 8 cm away, neither above 0.2: c4 is taken.
     h = Harness("intent")
-    spread = np.array([0.24, 0.24, 0.24, 0.24, 0.04, 0.0])  # c4 counts with c1, 8 cm away
-    h.set(probabilities=spread, phase=task.TRANSPORT, hand=np.array([-0.6, 0.4, 0.3]))
+    shared = np.array([0.4, 0.15, 0.05, 0.25, 0.15, 0.0])
+    h.set(probabilities=shared, phase=task.TRANSPORT, hand=np.array([-0.6, 0.4, 0.3]))
+    assert list(nearest[:3]) == [0, 3, 4]
+    assert h.tick() == (task.PICK, 4)
+    h = Harness("intent")
+    four = np.array([0.25, 0.25, 0.25, 0.25, 0.0, 0.0])  # c4 under the hand, the rest likely
+    h.set(probabilities=four, phase=task.TRANSPORT, hand=POSITIONS[4])
     assert h.tick(5) == (task.NONE, -1)
 
 
