@@ -76,11 +76,11 @@ DEFAULT_KERNEL = "gaussian"
 DEFAULT_FALLBACK_QUANTILE = 0.0  # of the rows' errors, when none is within the tolerance (0: best)
 DEFAULT_START_MARGIN = 0.02  # m a start may lie outside the card's start region
 DEFAULT_THREADS = 1  # torch threads of the first inference (about 3 ms, immune to a busy core)
-# Samples the first inference computes (2/3 s: the onset is found at most 12 frames after it
+# Samples the first inference computes (0.43 s: the onset is found at most 12 frames after it
 # happened, so the window reads no later sample then); the rest are computed once, by the update
-# that first reads sample 20 (about 3 ms in that one update; the first inference about 2.4 ms
-# instead of 3).
-DEFAULT_FIRST_SAMPLES = 20
+# that first reads sample 13 (a few ms in that one update). The results are the same whatever
+# this is.
+DEFAULT_FIRST_SAMPLES = 13
 
 
 # --------------------------------------------------------------------------- kernels (numba)
