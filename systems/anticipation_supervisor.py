@@ -41,8 +41,7 @@ deadlocks; its gaze leads a reach by at most 0.7 s, so a longer idle is a wait),
   not a cube on the table: reach for the candidate nearest the base (away from the hand, as
   every candidate) among those whose own probability is not above ``likely_threshold`` (a
   grasp read where the hand stopped short of its cube leaves that cube likely: the person may
-  reach on for it); the
-  transport into the box stays gated (below).
+  reach on for it); the transport into the box stays gated (below).
 
 It sends ``PICK`` (reach, grasp, lift and wait holding). While the robot waits holding its cube,
 it sends ``PICK_AND_PLACE`` as soon as the box gate opens (a rule on the current state,

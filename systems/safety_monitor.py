@@ -41,9 +41,9 @@ speed whose full S_p, for every pair, fits in its separation one period ahead (l
 closing speed times the period: the robot acts on the decision a period later) less a slow-down
 band (``slowdown_band`` at the top speed, shrinking with the speed; :func:`allowed_speed`), for
 an approach speed extrapolated with its measured acceleration (:func:`speed_bound`; the rise
-of its signed approach speed, so a part slowing down as it moves away counts as turning back),
-so a body part speeding up while the stop is under way is covered (for the arm, ``limbs``, at least
-``presumed_acceleration``). Near the robot a body part's speed towards it can rise to its
+of its signed approach speed, :func:`closing_speed`, so a part slowing down as it moves away
+counts as turning back), so a body part speeding up while the stop is under way is covered
+(for the arm, ``limbs``, at least ``presumed_acceleration``). Near the robot a body part's speed towards it can rise to its
 whole speed within the stop (the part turns, or the witness points move over the surfaces as
 it moves past): for a pair nearer than the S_p of a body part at ISO 13855's hand speed
 (:data:`HAND_APPROACH_SPEED`, at the robot's speed), the stop is sized for at least the person's
@@ -60,7 +60,7 @@ and over the ticks the robot moves), and the shares of ticks slowed (0 < scale <
 Outputs are read from the state the last periodic update wrote (one period of delay, part of the
 reaction time). The numerical core is :func:`protective_distance`, :func:`allowed_speed`,
 :func:`speed_bound`, :func:`stopping_distance`, :func:`stopping_time` and
-:func:`approach_speed`; the LeafSystem only wraps them.
+:func:`closing_speed`; the LeafSystem only wraps them.
 
 .. pydrake_system::
     name: SpeedSeparationMonitor
@@ -225,9 +225,10 @@ def _allowed_speed_array(separation, hand_speed, p: SeparationParameters) -> np.
     return np.where(room > 0.0, np.minimum(v, p.top_speed), 0.0)
 
 
-def approach_speed(velocity: np.ndarray, direction: np.ndarray) -> float:
-    """The component of ``velocity`` along the unit ``direction`` towards the robot, >= 0."""
-    return max(float(np.dot(velocity, direction)), 0.0)
+def closing_speed(velocity: np.ndarray, direction: np.ndarray) -> float:
+    """The component of ``velocity`` along the unit ``direction`` towards the robot (< 0:
+    moving away)."""
+    return float(np.dot(velocity, direction))
 
 
 def _point_velocity(poses, velocities, body: int, p_W: np.ndarray) -> np.ndarray:
@@ -477,7 +478,7 @@ class SpeedSeparationMonitor(LeafSystem):
             # The body part's speed towards this robot geometry, each pair on its own, so the
             # nearest robot geometry changing does not make the speed jump.
             v_P = _point_velocity(poses, velocities, body, p_P)
-            closing = float(np.dot(v_P, n))  # signed: < 0 moving away
+            closing = closing_speed(v_P, n)
             v_h = max(closing, 0.0)
             s_p = protective_distance(max(v_h, p.assumed_approach_speed), v_r, p, elapsed)
             if d - s_p < worst:

@@ -18,7 +18,7 @@ from systems.safety_monitor import (
     SeparationParameters,
     SpeedSeparationMonitor,
     allowed_speed,
-    approach_speed,
+    closing_speed,
     protective_distance,
     speed_bound,
     stopping_distance,
@@ -110,10 +110,11 @@ def test_allowed_speed_is_the_fastest_whose_protective_distance_fits_less_the_ba
     assert allowed_speed(0.25, 0.0, P) < allowed_speed(0.35, 0.0, P)
 
 
-def test_approach_speed_is_the_component_towards_the_robot():
+def test_closing_speed_is_the_signed_component_towards_the_robot():
     n = np.array([1.0, 0.0, 0.0])
-    assert approach_speed(np.array([0.6, 0.8, 0.0]), n) == pytest.approx(0.6)
-    assert approach_speed(np.array([-0.6, 0.8, 0.0]), n) == 0.0
+    assert closing_speed(np.array([0.6, 0.8, 0.0]), n) == pytest.approx(0.6)
+    assert closing_speed(np.array([-0.6, 0.8, 0.0]), n) == pytest.approx(-0.6)
+    assert max(closing_speed(np.array([-0.6, 0.8, 0.0]), n), 0.0) == 0.0  # moving away
 
 
 def test_parameters_are_checked():
