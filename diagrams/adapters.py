@@ -61,6 +61,8 @@ def grid_abc_for(scenario) -> GridAbc:
         kernel=cfg.kernel,
         fallback_quantile=cfg.fallback_quantile,
         threads=cfg.threads or None,
+        heading_width=cfg.heading_width,
+        heading_spread=cfg.heading_spread,
     )
 
 

@@ -348,6 +348,14 @@ class EstimatorConfig:
     # accepts a row; chosen on tuning seeds by the Brier score (0 against 1e-6, 1e-4, 1e-3 and
     # 0.01: the widest fallbacks left the posterior flattest and scored worst).
     fallback_quantile: float = 0.0
+    # The heading likelihood (systems/grid_abc.py): a cell ``along`` m ahead of the hand's
+    # direction of travel and ``perp`` across it weighs exp(-perp^2 / 2 (width^2 + (spread
+    # along)^2)). A floor of a path's bow (a few cm, Atkeson & Hollerbach 1985) and an angular
+    # spread of a few degrees (Gordon, Ghilardi & Ghez 1994); the pair with the best mean log
+    # probability of the true cube on the person's tuning layouts 70,000-70,047, motion alone
+    # (``python -m diagrams.heading_tuning``). ``heading_width`` 0: no heading term.
+    heading_width: float = 0.02
+    heading_spread: float = 0.1
     # A cell's mass goes to the nearest cube within this distance, m.
     object_radius: float = 0.05
     # Torch threads of the first inference (1: about 3 ms and immune to a busy core; 0: torch's).
@@ -1289,6 +1297,8 @@ def _validate_estimator(est: EstimatorConfig, errors: list[str]) -> None:
         "estimator.fallback_quantile",
         f"must be in [0, 1], got {est.fallback_quantile}",
     )
+    _within(errors, "estimator.heading_width", est.heading_width, 0, 1, " m (0: no heading term)")
+    _within(errors, "estimator.heading_spread", est.heading_spread, 0, 10)
     _require(
         errors,
         est.object_radius > 0,

@@ -22,6 +22,18 @@ The inference (Felip et al., real-time approximate Bayesian computation for reac
   ``(tolerance * rate / velocity_tolerance)^2``: a velocity error of ``velocity_tolerance`` m/s
   counts as a position error of ``tolerance``. NaN observations (mocap dropouts) are skipped
   and counted.
+* **Heading**: the kernel's weights are multiplied, per cell, by a likelihood of the hand's
+  direction of travel (x-y, over the last ``HEADING_SPAN`` frames, as the velocity-ray baseline
+  measures it): a cell at ``along`` metres ahead of the hand and ``perp`` across its path weighs
+  ``exp(-perp^2 / (2 (heading_width^2 + (heading_spread along)^2)))``, a cell behind it
+  ``exp(-along^2 / (2 heading_width^2))`` more. This is a lateral spread that grows with the
+  distance ahead (an angular spread of ``heading_spread`` rad: reaches' initial directions scatter
+  by a few degrees, Gordon, Ghilardi & Ghez 1994) on a floor of ``heading_width`` (a path bows by
+  a few centimetres, Atkeson & Hollerbach 1985). It reads the direction of travel without time
+  alignment, so a person whose timing or path shape the rows do not share still points the
+  posterior where it heads. It weighs the cells as the prior does (never below e^-30, so the
+  kernel's best row and fallback are unchanged). Below ``HEADING_SPEED`` (the hand all but
+  still) it is left out; ``heading_width`` 0 leaves it out always.
 * **Kernel**: ``"uniform"`` (accept/reject: a row is accepted when its windowed MSE is at most
   ``tolerance**2``; the posterior is the prior restricted to the accepted set) or
   ``"gaussian"`` (weights ``prior * exp(-MSE / (2 tolerance**2))``). When no row is within the
@@ -81,6 +93,11 @@ DEFAULT_THREADS = 1  # torch threads of the first inference (about 3 ms, immune 
 # that first reads sample 13 (a few ms in that one update). The results are the same whatever
 # this is.
 DEFAULT_FIRST_SAMPLES = 13
+DEFAULT_HEADING_WIDTH = 0.02  # m: the heading likelihood's lateral floor (0: no heading term)
+DEFAULT_HEADING_SPREAD = 0.1  # rad: its lateral spread per metre ahead
+HEADING_SPAN = 3  # frames (0.1 s at 30 Hz) over which the direction of travel is measured
+HEADING_SPEED = 0.05  # m/s: below it the heading term is left out
+_HEADING_FLOOR = -30.0  # the heading exponent's floor (never a zero weight)
 
 
 # --------------------------------------------------------------------------- kernels (numba)
@@ -172,6 +189,7 @@ def _observe(traj, w, p, window, lam, sums_in, sums_out):  # pragma: no cover
     w[slot] = idx
     w[slot + 1 : slot + 7] = new
     w[slot + 7] = span
+    w[slot + 8] = k
     w[_PREV2 : _PREV2 + 4] = w[_PREV1 : _PREV1 + 4]
     w[_PREV1] = k
     w[_PREV1 + 1], w[_PREV1 + 2], w[_PREV1 + 3] = p[0], p[1], p[2]
@@ -348,6 +366,63 @@ def _marginalise(w, prior_w, use_prior, n_dur, n_cells, out):  # pragma: no cove
     return _normalise(out)
 
 
+@numba.njit(cache=True, nogil=True)
+def _heading(w, window, span, rate, heading):  # pragma: no cover
+    """The hand's latest valid point and x-y velocity (m/s) over at least ``span`` frames, from
+    the window vector's ring, into ``heading`` (x, y, vx, vy); returns False when the ring holds
+    no point ``span`` frames before the latest."""
+    n = min(int(w[_N_OBS]), window)
+    if n < 2:
+        return False
+    last = _RING + _ENTRY * ((int(w[_N_OBS]) - 1) % window)
+    k = w[last + 8]
+    for back in range(1, n):
+        j = _RING + _ENTRY * ((int(w[_N_OBS]) - 1 - back) % window)
+        gap = k - w[j + 8]
+        if gap >= span:
+            heading[0], heading[1] = w[last + 1], w[last + 2]
+            heading[2] = (w[last + 1] - w[j + 1]) * rate / gap
+            heading[3] = (w[last + 2] - w[j + 2]) * rate / gap
+            return True
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _heading_log_weights(w, window, rate, min_speed, cx, cy, width2, spread2, e):  # pragma: no cover
+    """The heading term's exponents of every cell into ``e`` (:func:`_heading_exponents`) from the
+    window vector ``w``; False (``e`` untouched) without a direction of travel over
+    ``HEADING_SPAN`` frames or below ``min_speed``."""
+    h = np.empty(4)
+    if not _heading(w, window, HEADING_SPAN, rate, h):
+        return False
+    speed = math.sqrt(h[2] * h[2] + h[3] * h[3])
+    if speed < min_speed:
+        return False
+    _heading_exponents(cx, cy, h[0], h[1], h[2] / speed, h[3] / speed, width2, spread2, e)
+    return True
+
+
+# error_model "numpy": a division by zero gives inf instead of raising, so the loop vectorises
+@numba.njit(cache=True, nogil=True, fastmath=_FAST, error_model="numpy")
+def _heading_exponents(cx, cy, x, y, ux, uy, width2, spread2, e):  # pragma: no cover
+    """e = the log heading likelihood of each cell at ``cx, cy`` (unit direction ``ux, uy``
+    from ``x, y``), floored at ``_HEADING_FLOOR``; all float32 (for numpy's vectorised ``exp``;
+    0.1 um at 1 m). Branch-free, so the loop vectorises."""
+    x, y, ux, uy = np.float32(x), np.float32(y), np.float32(ux), np.float32(uy)
+    width2, spread2 = np.float32(width2), np.float32(spread2)
+    inv_w2 = np.float32(1.0) / width2
+    zero, half, floor = np.float32(0.0), np.float32(-0.5), np.float32(_HEADING_FLOOR)
+    for c in range(cx.shape[0]):
+        rx = cx[c] - x
+        ry = cy[c] - y
+        along = rx * ux + ry * uy
+        perp = ry * ux - rx * uy
+        ahead = max(along, zero)
+        behind = min(along, zero)
+        v = half * (perp * perp / (width2 + spread2 * ahead * ahead) + behind * behind * inv_w2)
+        e[c] = max(v, floor)
+
+
 # ------------------------------------------------------------------------- per-reach data
 
 
@@ -404,10 +479,11 @@ class TrajectoryCache:
 
 # Layout of the per-reach window vector (float64): frames since onset, valid observations,
 # skipped (NaN) observations, the last two valid observations (frame since onset, x, y, z;
-# frame -1: none), then the ring of the last ``window`` valid points (k, x, y, z, the
-# displacement per frame (3), its span in frames: 0 none, 1 or 2).
+# frame -1: none), then the ring of the last ``window`` valid points (the generated sample it
+# is compared with, x, y, z, the displacement per frame (3), its span in frames: 0 none, 1 or 2,
+# the frame since onset).
 _K, _N_OBS, _N_SKIPPED, _PREV1, _PREV2, _RING = 0, 1, 2, 3, 7, 11
-_ENTRY = 8
+_ENTRY = 9
 VELOCITY_SPAN = 2  # frames: the displacement is taken over the last two frames when it can
 
 
@@ -468,6 +544,8 @@ class GridAbc:
         start_margin: float = DEFAULT_START_MARGIN,
         threads: int | None = DEFAULT_THREADS,
         first_samples: int = DEFAULT_FIRST_SAMPLES,
+        heading_width: float = DEFAULT_HEADING_WIDTH,
+        heading_spread: float = DEFAULT_HEADING_SPREAD,
     ):
         self.surrogate = surrogate or load_surrogate()
         card = self.surrogate.card
@@ -478,6 +556,8 @@ class GridAbc:
             raise ValueError("need tolerance > 0, window >= 1 and 0 <= fallback_quantile <= 1")
         if velocity_tolerance < 0 or rate <= 0 or nuisance_draws < 1:
             raise ValueError("need velocity_tolerance >= 0, rate > 0 and nuisance_draws >= 1")
+        if heading_width < 0 or heading_spread < 0:
+            raise ValueError("need heading_width >= 0 and heading_spread >= 0")
         lo, hi = card.duration_range
         self.priors = card.priors
         if durations is not None and len(np.atleast_1d(durations)) > 0:
@@ -511,6 +591,8 @@ class GridAbc:
         if not 1 <= first_samples <= N_SAMPLES:
             raise ValueError(f"first_samples must be in [1, {N_SAMPLES}], got {first_samples}")
         self.first_samples = int(first_samples)
+        self.heading_width = float(heading_width)
+        self.heading_spread = float(heading_spread)
         self.cells = np.ascontiguousarray(self.grid.cells_world, dtype=float)
         self.n_cells = len(self.cells)
         # blocks of rows (one per fixed duration, or per nuisance draw)
@@ -529,6 +611,9 @@ class GridAbc:
         self._window: np.ndarray | None = None
         self._sums: np.ndarray | None = None
         self._weights_w = np.empty(self.n_cells)
+        self._heading_exp = np.empty(self.n_cells, dtype=np.float32)
+        self._cells_x = self.cells[:, 0].astype(np.float32)
+        self._cells_y = self.cells[:, 1].astype(np.float32)
         self._exp_buffer = np.empty(self.n_rows, dtype=np.float32)  # the kernel's exponents
         _warm_up()
 
@@ -665,6 +750,11 @@ class GridAbc:
                 self.prior_posterior(prior_log_weights), frames=frames, skipped=skipped
             )
         pw = self.prior_weights(prior_log_weights)
+        h = self.heading_weights(window)
+        positive = False
+        if h is not None:  # a factor per cell, as the prior is (float32 alone: no copy)
+            positive = pw is None  # the heading's weights are never zero
+            pw = h if pw is None else pw * h
         use_prior = pw is not None
         pw_arr = pw if use_prior else _EMPTY
         eps = self.tolerance
@@ -684,7 +774,7 @@ class GridAbc:
                 )
         else:
             scale = 1.0 / (2.0 * eps * eps * n_in)
-            if not use_prior or self._prior_positive(pw):
+            if not use_prior or positive or self._prior_positive(pw):
                 accepted, total = self._gaussian_numpy(sums, threshold, scale, pw, out)
             else:  # rows of zero prior weight are left out of the best row and the count
                 accepted, total = _gaussian_weights_within(
@@ -701,6 +791,22 @@ class GridAbc:
                     sums, scale, best, pw_arr, use_prior, self.n_durations, self.n_cells, out
                 )
         return Posterior(self, out, sums, n_in, int(accepted), eps, fallback, frames, skipped)
+
+    def heading_weights(self, window, width=None, spread=None) -> np.ndarray | None:
+        """(cells,) the heading likelihood (module doc) of each cell, from the reach's ``window``
+        vector (float32; overwritten by the next call); ``width`` and ``spread`` (None: the configured ones) are its
+        parameters. None without a heading term, a measured direction of travel, or a speed of
+        at least ``HEADING_SPEED``. Never zero (the exponent is floored at -30), so the kernel's
+        best row and fallback are those of the prior alone."""
+        width = self.heading_width if width is None else float(width)
+        spread = self.heading_spread if spread is None else float(spread)
+        e = self._heading_exp
+        if width <= 0 or not _heading_log_weights(
+            window, self.window, self.rate, HEADING_SPEED, self._cells_x, self._cells_y,
+            width * width, spread * spread, e,
+        ):  # fmt: skip
+            return None
+        return np.exp(e, out=e)
 
     @staticmethod
     def _prior_positive(pw) -> bool:
@@ -751,11 +857,14 @@ def _warm_up() -> None:
     for lam in (0.0, 1.0):
         _observe(traj, w.copy(), np.zeros(3), 2, lam, s, out)
     _fitts_durations(np.zeros((2, 3)), np.zeros(3), s, 2, 0.2, 0.1, 0.3, 0.05, 0.4, 2.0, out)
+    h = np.zeros(2, dtype=np.float32)
+    _heading_log_weights(w, 2, 30.0, 0.05, h.copy(), h.copy(), 1e-3, 1e-2, h)
     _fitts_durations(
         np.zeros((2, 3)), np.zeros(3), s, 2, 0.2, 0.1, 0.3, 0.05, 0.4, 2.0, out.astype(np.float32)
     )
     w = np.zeros(2)
-    for prior, use in ((_EMPTY, False), (np.ones(2), True)):
+    for prior, use in ((_EMPTY, False), (np.ones(2), True), (np.ones(2, dtype=np.float32), True)):
+        _marginalise(e, prior, use, 2, 2, w)
         _uniform_weights(s, 1.0, prior, use, 2, 2, w)
         _count_within(s, 1.0, prior, use, 2)
         _gaussian_weights(s, 1.0, 0.0, prior, use, 2, 2, w)

@@ -24,8 +24,10 @@ def abc():
 
 @pytest.fixture(scope="module")
 def uniform_abc():
-    """Accept/reject on positions alone (a sharper posterior than the defaults)."""
-    return GridAbc(kernel="uniform", tolerance=0.03, window=10, velocity_tolerance=0.0)
+    """Accept/reject on positions alone (a sharper posterior than the defaults; no heading)."""
+    return GridAbc(
+        kernel="uniform", tolerance=0.03, window=10, velocity_tolerance=0.0, heading_width=0.0
+    )
 
 
 @pytest.fixture(scope="module")
@@ -452,3 +454,75 @@ def test_a_first_inference_of_some_samples_fills_the_rest_when_they_are_read(sta
     assert a.ready == 90
     np.testing.assert_array_equal(a.traj, b.traj)
     np.testing.assert_array_equal(sums, sums_b)
+
+
+def test_the_heading_term_weighs_each_cell_by_its_offset_from_the_direction_of_travel(start):
+    abc = GridAbc(heading_width=0.02, heading_spread=0.1)
+    window, _ = abc.new_window()
+    cache = abc.make_cache(start)
+    sums = np.zeros(abc.n_rows)
+    # the hand along +x at 0.6 m/s (2 cm per frame), one frame lost: the velocity is taken, as
+    # the velocity ray takes it, between the latest point and the latest one 3 frames before
+    hand = start + np.array([0.1, 0.0, 0.0])
+    for k, dx in enumerate((-0.08, -0.06, -0.04, np.nan, 0.0)):
+        p = hand + [dx, 0.0, 0.0] if np.isfinite(dx) else np.full(3, np.nan)
+        window, sums = abc.step(cache, window, sums, p)
+    cells = np.array(
+        [
+            [0.20, 0.0, 0.0],  # 20 cm ahead on the path
+            [0.20, 0.05, 0.0],  # 20 cm ahead, 5 cm across
+            [-0.05, 0.0, 0.0],  # 5 cm behind
+            [0.0, -0.30, 0.0],  # 30 cm to the side
+        ]
+    )
+    grid = abc.cells
+    idx = [int(np.argmin(np.linalg.norm(grid[:, :2] - (hand[:2] + c[:2]), axis=1))) for c in cells]
+    rel = grid[idx, :2] - hand[:2]  # the cells as they lie on the grid
+    h = abc.heading_weights(window).copy()  # the buffer is the next call's
+    along, perp = rel[:, 0], rel[:, 1]
+    ahead = np.maximum(along, 0.0)
+    e = -0.5 * perp**2 / (0.02**2 + (0.1 * ahead) ** 2) - 0.5 * np.minimum(along, 0) ** 2 / 0.02**2
+    np.testing.assert_allclose(h[idx], np.exp(np.maximum(e, -30.0)), rtol=1e-5)  # float32
+    # 5 cm across at 20 cm ahead keeps about a fifth of the weight on the path; 5 cm behind
+    # about 4 %; 30 cm to the side e^-30 (never zero: the prior's zeros stay the only ones)
+    assert h[idx[0]] > 0.9
+    assert 0.1 < h[idx[1]] < 0.3 and 0.01 < h[idx[2]] < 0.1
+    assert h[idx[3]] == pytest.approx(np.exp(-30.0), rel=1e-5) and h.min() > 0
+    # the posterior: the kernel's weights times these, normalised
+    plain = GridAbc(heading_width=0.0).posterior(sums, window).weights
+    got = abc.posterior(sums, window).weights
+    np.testing.assert_allclose(got, plain * h / np.dot(plain, h), rtol=1e-9, atol=1e-15)
+
+
+def test_a_still_hand_or_no_heading_term_leaves_the_kernel_weights(start):
+    with_heading, without = GridAbc(), GridAbc(heading_width=0.0)
+    row = cached_row(without, start, 1500)
+    for abc in (with_heading, without):
+        abc.start_reach(start)
+    for point in row[:12]:
+        a, b = with_heading.observe(point), without.observe(point)
+    assert not np.allclose(a.weights, b.weights)  # moving: the heading term acts
+    assert without.heading_weights(without._window) is None
+    assert with_heading.heading_weights(with_heading._window, width=0.0) is None
+    assert with_heading.heading_weights(with_heading._window) is not None
+    # the hand standing still (below 5 cm/s) after the same start: left as the kernel has it
+    for abc in (with_heading, without):
+        abc.start_reach(start)
+    for _ in range(6):
+        a, b = with_heading.observe(row[0]), without.observe(row[0])
+    np.testing.assert_array_equal(a.weights, b.weights)
+
+
+def test_a_hand_heading_straight_for_a_cell_puts_more_mass_there_with_the_heading_term(start):
+    # a straight, constant-speed path (no minimum-jerk start, no lift): timing and shape unlike
+    # the rows'; the heading term reads where it points
+    with_heading, without = GridAbc(), GridAbc(heading_width=0.0)
+    target = with_heading.cells[1500]
+    path = start + np.linspace(0.0, 0.35, 12)[:, None] * (target - start)
+    for abc in (with_heading, without):
+        abc.start_reach(start)
+        for point in path:
+            post = abc.observe(point)
+        near = np.linalg.norm(abc.cells[:, :2] - target[:2], axis=1) <= 0.05
+        abc.mass = post.weights[near].sum()
+    assert with_heading.mass > 1.5 * without.mass
