@@ -35,7 +35,9 @@ SEED_OFFSET = 70_000
 EVALUATION_SEEDS = range(ie.DEFAULT_SEED_OFFSET, ie.DEFAULT_SEED_OFFSET + 1000)
 
 
-def tune(scenario, layouts: int = 48, seed_offset: int = SEED_OFFSET, widths=WIDTHS, spreads=SPREADS):
+def tune(
+    scenario, layouts: int = 48, seed_offset: int = SEED_OFFSET, widths=WIDTHS, spreads=SPREADS
+):
     """(candidate -> (mean log p, top-1 at 30 %, top-1 at 50 %), the chosen (width, spread));
     candidate (0, 0) is no heading term."""
     plain = dc.replace(scenario, estimator=dc.replace(scenario.estimator, heading_width=0.0))
@@ -52,12 +54,16 @@ def tune(scenario, layouts: int = 48, seed_offset: int = SEED_OFFSET, widths=WID
         for record in ie._layout_records(sim, plain, i, config):
             frames = est.frames(record)
             states = est.track(record, frames)
-            for f, frame in zip(FRACTIONS, frames):
+            for f, frame in zip(FRACTIONS, frames, strict=True):
                 state = states[frame]
                 post = est.tracker.posterior(state)
                 for c in candidates:
                     w = post.weights
-                    h = abc.heading_weights(state.window, *c) if c[0] > 0 and state.reaching else None
+                    h = (
+                        abc.heading_weights(state.window, *c)
+                        if c[0] > 0 and state.reaching
+                        else None
+                    )
                     if h is not None:
                         w = w * h / np.dot(w, h)
                     p = cube_probabilities(

@@ -388,7 +388,9 @@ def _heading(w, window, span, rate, heading):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _heading_log_weights(w, window, rate, min_speed, cx, cy, width2, spread2, e):  # pragma: no cover
+def _heading_log_weights(
+    w, window, rate, min_speed, cx, cy, width2, spread2, e
+):  # pragma: no cover
     """The heading term's exponents of every cell into ``e`` (:func:`_heading_exponents`) from the
     window vector ``w``; False (``e`` untouched) without a direction of travel over
     ``HEADING_SPAN`` frames or below ``min_speed``."""

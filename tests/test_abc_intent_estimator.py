@@ -464,7 +464,7 @@ def test_the_heading_term_weighs_each_cell_by_its_offset_from_the_direction_of_t
     # the hand along +x at 0.6 m/s (2 cm per frame), one frame lost: the velocity is taken, as
     # the velocity ray takes it, between the latest point and the latest one 3 frames before
     hand = start + np.array([0.1, 0.0, 0.0])
-    for k, dx in enumerate((-0.08, -0.06, -0.04, np.nan, 0.0)):
+    for dx in (-0.08, -0.06, -0.04, np.nan, 0.0):
         p = hand + [dx, 0.0, 0.0] if np.isfinite(dx) else np.full(3, np.nan)
         window, sums = abc.step(cache, window, sums, p)
     cells = np.array(
