@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import pathlib
 import time
 
 import numpy as np
@@ -91,6 +92,8 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     if not 0 <= args.seed < 1000:
         parser.error("--seed must be a tuning seed in [0, 1000)")
+    if not pathlib.Path(args.data).is_file():
+        parser.error(f"--data {args.data}: no such dataset (make one with hrc dataset)")
     t0 = time.perf_counter()
     scenario = load_scenario(args.scenario)
     est = scenario.estimator

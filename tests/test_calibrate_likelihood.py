@@ -1,8 +1,9 @@
 """Choosing the likelihood's tolerances: held-out reaches only, scores that can tell them apart."""
 
 import numpy as np
+import pytest
 
-from diagrams.calibrate_likelihood import calibration_table, held_out_reaches, score
+from diagrams.calibrate_likelihood import calibration_table, held_out_reaches, main, score
 from diagrams.train_surrogate import split
 from systems.grid_abc import GridAbc
 
@@ -40,3 +41,13 @@ def test_a_sharp_tolerance_scores_the_grids_own_rows_better_than_a_blunt_one():
         assert np.all((stated >= 0) & (stated <= 1)) and hit.dtype == bool
     rows = calibration_table(np.array([0.1, 0.5, 0.55]), np.array([False, True, True]))
     assert len(rows) == 2 and "2 reaches" in rows[1]
+
+
+def test_a_missing_dataset_is_one_line_naming_it(tmp_path, capsys):
+    missing = tmp_path / "reaches.npz"
+    with pytest.raises(SystemExit) as e:
+        main(["--data", str(missing)])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert f"--data {missing}: no such dataset (make one with hrc dataset)" in err
+    assert "Traceback" not in err
