@@ -588,8 +588,9 @@ SETTING_MARKERS = {"none": "o", "head": "D", "eye": "s", "ideal": "v"}
 
 def plot(result: EvaluationResult, path) -> None:
     """Top-1 accuracy against the fraction of the reach observed: left, the fused posterior per
-    gaze setting beside motion alone and the velocity ray; right, gaze alone per setting; each
-    line with its 95 % interval band, and chance (1 / cubes) dotted."""
+    gaze setting beside motion alone and the velocity ray; right (when a setting has gaze), gaze
+    alone per setting; each line with its 95 % interval band, and chance (1 / cubes) dotted.
+    The title names the reach family."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -610,8 +611,12 @@ def plot(result: EvaluationResult, path) -> None:
         ax.fill_between(fr, lo, hi, color=colour, alpha=0.18, lw=0)
         ax.plot(fr, y, ls, color=colour, lw=lw, marker=marker, ms=3.5, label=label)
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), sharey=True)
-    left, right = axes
+    gazed = [s for s in settings if s != "none"]
+    if gazed:
+        fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.6), sharey=True)
+    else:  # a family scored without gaze: no gaze-alone panel
+        fig, left = plt.subplots(1, 1, figsize=(6.5, 4.6))
+        right = None
     for s in settings:
         label, colour, marker = (
             f"fused, {SETTING_LABELS[s]}",
@@ -623,15 +628,14 @@ def plot(result: EvaluationResult, path) -> None:
     curve(left, "velocity_ray", "velocity ray (baseline)", "k", "--", 1.2, "^")
     if "npe" in by:
         curve(left, "npe", "neural posterior (NPE), motion alone", "C5", "-.", 1.4, "*")
-    for s in settings:
-        if s != "none":
-            label, colour = f"gaze alone, {SETTING_LABELS[s]}", SETTING_COLOURS[s]
-            curve(right, f"gaze_alone:{s}", label, colour, "-", 1.8, SETTING_MARKERS[s])
+    for s in gazed:
+        label, colour = f"gaze alone, {SETTING_LABELS[s]}", SETTING_COLOURS[s]
+        curve(right, f"gaze_alone:{s}", label, colour, "-", 1.8, SETTING_MARKERS[s])
     n = len(np.unique(result.layouts))
-    for ax, title in (
-        (left, "Fused posterior (motion + priors) and motion alone"),
-        (right, "Gaze alone (no motion)"),
-    ):
+    panels = [(left, "Fused posterior (motion + priors) and motion alone")]
+    if right is not None:
+        panels.append((right, "Gaze alone (no motion)"))
+    for ax, title in panels:
         ax.axhline(100.0 / cubes, color="0.3", ls=":", lw=1.2, label=f"chance (1/{cubes})")
         ax.set_xlabel("reach observed (% of its duration)")
         ax.set_title(title, fontsize=10)
@@ -640,8 +644,10 @@ def plot(result: EvaluationResult, path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
     left.set_ylabel("top-1 accuracy (%), 95 % interval shaded")
+    family = result.config.family
     fig.suptitle(
-        f"Reach-target prediction, {len(result.layouts)} reaches on {n} layouts", fontsize=11
+        f"Reach-target prediction, {family} family, {len(result.layouts)} reaches on {n} layouts",
+        fontsize=11,
     )
     fig.tight_layout()
     save_figure(fig, path, dpi=130)

@@ -144,3 +144,30 @@ def test_a_held_out_family_writes_its_files_with_calibration_and_the_npe(tmp_pat
     vr = [r for r in rows if r["method"] == "velocity_ray"]
     for r in vr:
         assert float(r["ece"]) == pytest.approx(1.0 - float(r["top1"]), abs=1e-4)
+
+
+def _plotted(monkeypatch, settings, family):
+    """The figure :func:`ie.plot` makes for rows of the given gaze settings and family."""
+    fractions = (0.2, 0.5)
+    config = ie.EvaluationConfig(gaze_settings=settings, family=family, fractions=fractions)
+    methods = ["abc_uniform", "velocity_ray"] + [f"abc_mixture:{s}" for s in settings]
+    methods += [f"gaze_alone:{s}" for s in settings if s != "none"]
+    rows = [
+        {"method": m, "fraction": f"{f:.2f}", "top1": 0.5, "top1_lo": 0.4, "top1_hi": 0.6}
+        for m in methods
+        for f in fractions
+    ]
+    result = ie.EvaluationResult(config, np.zeros(4), {}, {}, {}, rows)
+    made = {}
+    monkeypatch.setattr(ie, "save_figure", lambda fig, path, dpi: made.update(fig=fig))
+    ie.plot(result, "unused.png")
+    return made["fig"]
+
+
+def test_a_family_scored_without_gaze_is_plotted_without_an_empty_gaze_panel(monkeypatch):
+    fig = _plotted(monkeypatch, ("none",), "second_order")
+    assert len(fig.axes) == 1
+    assert "second_order family" in fig._suptitle.get_text()
+    fig = _plotted(monkeypatch, ("none", "eye"), "person")
+    assert len(fig.axes) == 2 and "person family" in fig._suptitle.get_text()
+    assert [line.get_label() for line in fig.axes[1].get_lines()][0].startswith("gaze alone")
