@@ -114,6 +114,8 @@ def main(argv=None) -> None:
             window=est.window,
             kernel=est.kernel,
             fallback_quantile=est.fallback_quantile,
+            heading_width=est.heading_width,
+            heading_spread=est.heading_spread,
         )
     noise = float(scenario.perception.mocap_noise)
     results = score(abcs, data, idx, noise, args.seed, float(est.object_radius))
