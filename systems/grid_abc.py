@@ -367,24 +367,20 @@ def _marginalise(w, prior_w, use_prior, n_dur, n_cells, out):  # pragma: no cove
 
 
 @numba.njit(cache=True, nogil=True)
-def _heading(w, window, span, rate, heading):  # pragma: no cover
-    """The hand's latest valid point and x-y velocity (m/s) over at least ``span`` frames, from
-    the window vector's ring, into ``heading`` (x, y, vx, vy); returns False when the ring holds
+def _heading(w, window, span, rate):  # pragma: no cover
+    """(found, x, y, vx, vy): the hand's latest valid point and x-y velocity (m/s) over at
+    least ``span`` frames, from the window vector's ring; ``found`` False when the ring holds
     no point ``span`` frames before the latest."""
-    n = min(int(w[_N_OBS]), window)
-    if n < 2:
-        return False
-    last = _RING + _ENTRY * ((int(w[_N_OBS]) - 1) % window)
-    k = w[last + 8]
-    for back in range(1, n):
-        j = _RING + _ENTRY * ((int(w[_N_OBS]) - 1 - back) % window)
-        gap = k - w[j + 8]
+    n_obs = int(w[_N_OBS])
+    last = _RING + _ENTRY * ((n_obs - 1) % window)
+    for back in range(1, min(n_obs, window)):
+        j = _RING + _ENTRY * ((n_obs - 1 - back) % window)
+        gap = w[last + 8] - w[j + 8]
         if gap >= span:
-            heading[0], heading[1] = w[last + 1], w[last + 2]
-            heading[2] = (w[last + 1] - w[j + 1]) * rate / gap
-            heading[3] = (w[last + 2] - w[j + 2]) * rate / gap
-            return True
-    return False
+            vx = (w[last + 1] - w[j + 1]) * rate / gap
+            vy = (w[last + 2] - w[j + 2]) * rate / gap
+            return True, w[last + 1], w[last + 2], vx, vy
+    return False, 0.0, 0.0, 0.0, 0.0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -394,13 +390,11 @@ def _heading_log_weights(
     """The heading term's exponents of every cell into ``e`` (:func:`_heading_exponents`) from the
     window vector ``w``; False (``e`` untouched) without a direction of travel over
     ``HEADING_SPAN`` frames or below ``min_speed``."""
-    h = np.empty(4)
-    if not _heading(w, window, HEADING_SPAN, rate, h):
+    found, x, y, vx, vy = _heading(w, window, HEADING_SPAN, rate)
+    speed = math.sqrt(vx * vx + vy * vy)
+    if not found or speed < min_speed:
         return False
-    speed = math.sqrt(h[2] * h[2] + h[3] * h[3])
-    if speed < min_speed:
-        return False
-    _heading_exponents(cx, cy, h[0], h[1], h[2] / speed, h[3] / speed, width2, spread2, e)
+    _heading_exponents(cx, cy, x, y, vx / speed, vy / speed, width2, spread2, e)
     return True
 
 
@@ -795,11 +789,11 @@ class GridAbc:
         return Posterior(self, out, sums, n_in, int(accepted), eps, fallback, frames, skipped)
 
     def heading_weights(self, window, width=None, spread=None) -> np.ndarray | None:
-        """(cells,) the heading likelihood (module doc) of each cell, from the reach's ``window``
-        vector (float32; overwritten by the next call); ``width`` and ``spread`` (None: the configured ones) are its
-        parameters. None without a heading term, a measured direction of travel, or a speed of
-        at least ``HEADING_SPEED``. Never zero (the exponent is floored at -30), so the kernel's
-        best row and fallback are those of the prior alone."""
+        """(cells,) the heading likelihood (module doc) of each cell from the reach's ``window``
+        vector (float32, a buffer the next call overwrites); ``width`` and ``spread`` (None: the
+        configured ones) are its parameters. None without a heading term, a measured direction
+        of travel, or a speed of at least ``HEADING_SPEED``. Never zero (the exponent is floored
+        at -30), so the kernel's best row and fallback are those of the prior alone."""
         width = self.heading_width if width is None else float(width)
         spread = self.heading_spread if spread is None else float(spread)
         e = self._heading_exp
@@ -853,7 +847,8 @@ def _warm_up() -> None:
     e = np.zeros(4, dtype=np.float32)
     _exponents(s, 0.0, 1.0, 1.0, e)
     w2 = np.zeros(2)
-    for prior, use in ((_EMPTY, False), (np.ones(2), True)):
+    f32 = np.ones(2, dtype=np.float32)  # the heading's weights as the prior
+    for prior, use in ((_EMPTY, False), (np.ones(2), True), (f32, True)):
         _marginalise(e, prior, use, 2, 2, w2)
     w = np.zeros(window_vector_size(2))
     for lam in (0.0, 1.0):
@@ -865,8 +860,7 @@ def _warm_up() -> None:
         np.zeros((2, 3)), np.zeros(3), s, 2, 0.2, 0.1, 0.3, 0.05, 0.4, 2.0, out.astype(np.float32)
     )
     w = np.zeros(2)
-    for prior, use in ((_EMPTY, False), (np.ones(2), True), (np.ones(2, dtype=np.float32), True)):
-        _marginalise(e, prior, use, 2, 2, w)
+    for prior, use in ((_EMPTY, False), (np.ones(2), True), (f32, True)):
         _uniform_weights(s, 1.0, prior, use, 2, 2, w)
         _count_within(s, 1.0, prior, use, 2)
         _gaussian_weights(s, 1.0, 0.0, prior, use, 2, 2, w)
